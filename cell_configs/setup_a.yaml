@@ -1,0 +1,72 @@
+# Setup (a): wide shelf, three tall cereal boxes, the Amazon box to stow.
+# Same cell geometry as shelf_035.yaml (see its header for frames and units).
+cell_id: setup_a
+description: wide shelf, three tall cereal boxes, the Amazon box to stow
+seed: 0
+backend:
+  kind: sim
+  control_rate_hz: 20
+table:
+  size_m: [0.8, 0.8, 0.05]
+  center_xy_in_world_m: [0.0, -0.25]
+  top_height_m: 0.8
+shelf:
+  width_m: 0.35
+  depth_m: 0.25
+  wall_height_m: 0.18
+  inner_height_m: 0.40
+  pose:
+    position_in_world_m: [0.0, -0.05, 0.81]
+    yaw_deg: 0
+shelf_objects:
+  objects:
+    - catalog: cheerios_box
+    - catalog: chex_box
+    - catalog: kelloggs_box
+  tilt_deg: {min: 15, max: 25}
+  lean_towards: negative_y
+table_item:
+  object:
+    catalog: amazon_box
+  center_x_in_world_m: -0.28
+  edge_inset_m: {min: 0.0, max: 0.01}
+  yaw_deg: {min: -3, max: 3}
+cameras:
+  - name: top
+    position_in_world_m: [-0.28, 0.05, 1.50]
+    look_at_in_world_m: [-0.28, 0.05, 0.80]
+    resolution_px: [320, 240]
+    fov_y_deg: 45
+  - name: side
+    position_in_world_m: [-0.25, -0.05, 1.25]
+    look_at_in_world_m: [0.12, -0.05, 0.92]
+    resolution_px: [320, 240]
+    fov_y_deg: 60
+skills:
+  - skill: sweep
+    bounds: {y_m: [-0.15, 0.15], h_m: [0.03, 0.08], d_m: [0.0, 0.15], theta_deg: [-30, 30]}
+    max_duration_s: 10
+    retry: 1
+    fallbacks: [heuristic]
+  - skill: push
+    bounds: {x_m: [-0.05, 0.05], y_m: [-0.20, -0.10], d_m: [0.02, 0.12]}
+    max_duration_s: 7.5
+    retry: 1
+    fallbacks: [heuristic]
+  - skill: transport
+    bounds: {y_m: [-0.15, 0.15], h_m: [0.01, 0.06], d_m: [-0.05, 0.05], theta_deg: [-20, 20]}
+    max_duration_s: 17.5
+    retry: 1
+    fallbacks: [{skill: sweep}, replan, operator]
+success:
+  max_tilt_deg: 10
+  in_shelf_margin_m: 0.01
+planner:
+  optimizer: random_shooting
+  samples: 1000
+  iterations: 1
+  time_limit_s: 2.0
+model:
+  kind: ours
+perception:
+  source: ground_truth

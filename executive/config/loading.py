@@ -1,0 +1,220 @@
+"""Loading and validating cell files and the catalog, with one-line errors.
+
+:func:`load_cell` is the only way the rest of the executive reads a cell file: it parses the
+YAML, validates it against :class:`~executive.config.schema.CellConfig`, then applies the
+rules that need the catalog (known catalog keys, roles, deformables, the free slot). Every
+problem becomes one line ``field.path: reason`` inside a :class:`ConfigError`.
+
+Relative paths inside a cell file (demonstration, checkpoints) are relative to the cell
+file's folder; the catalog is ``catalog/objects.yaml`` beside the cell file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from executive.config.catalog import Catalog, CatalogObject
+from executive.config.schema import UNION_TAGS, CellConfig, ObjectChoice
+
+CATALOG_RELATIVE_PATH = Path("catalog") / "objects.yaml"
+
+
+class ConfigError(Exception):
+    """A cell or catalog file is unusable; ``problems`` holds one line per bad field."""
+
+    def __init__(self, source: str | Path, problems: list[str]):
+        self.source = str(source)
+        self.problems = problems
+        super().__init__("\n".join(f"{self.source}: {line}" for line in problems))
+
+
+@dataclass(frozen=True)
+class LoadedCell:
+    """A validated cell file with what it refers to.
+
+    Attributes:
+        config: The parsed cell.
+        catalog: The catalog objects the cell may use, by key.
+        path: Where the cell file was read from.
+    """
+
+    config: CellConfig
+    catalog: dict[str, CatalogObject]
+    path: Path
+
+    def resolve(self, relative: str) -> Path:
+        """Resolves a path written in the cell file (relative to the file's folder)."""
+        candidate = Path(relative)
+        return candidate if candidate.is_absolute() else (self.path.parent / candidate)
+
+
+def _format_location(location: tuple[Any, ...]) -> str:
+    parts: list[str] = []
+    for item in location:
+        if isinstance(item, int):
+            parts.append(f"[{item}]")
+        else:
+            # Discriminated unions add the tag as a path element; it names no field.
+            if item in UNION_TAGS:
+                continue
+            parts.append(("." if parts else "") + str(item))
+    return "".join(parts) or "(top level)"
+
+
+def _format_validation_error(error: ValidationError) -> list[str]:
+    lines = []
+    for detail in error.errors(include_url=False):
+        message = detail["msg"]
+        if message.startswith("Value error, "):
+            message = message[len("Value error, ") :]
+        if detail["type"] == "extra_forbidden":
+            message = "unknown key"
+        elif detail["type"] == "missing":
+            message = "required field is missing"
+        value = detail.get("input")
+        if detail["type"] not in ("missing", "extra_forbidden") and not isinstance(
+            value, (dict, list)
+        ):
+            message = f"{message} (got {value!r})" if "(got" not in message else message
+        lines.append(f"{_format_location(tuple(detail['loc']))}: {message}")
+    return _deduplicate(lines)
+
+
+def _deduplicate(lines: list[str]) -> list[str]:
+    seen: set[str] = set()
+    return [line for line in lines if not (line in seen or seen.add(line))]
+
+
+def _read_yaml(path: Path) -> Any:
+    if not path.exists():
+        raise ConfigError(path, ["file not found"])
+    if not path.is_file():
+        raise ConfigError(path, ["not a file"])
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(path, [f"cannot read: {error}"]) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ConfigError(path, [f"bad YAML syntax: {where}{problem}"]) from None
+    if not isinstance(data, dict):
+        raise ConfigError(path, [f"expected a mapping at the top level (got {type(data).__name__})"])
+    return data
+
+
+def _parse(model: type[BaseModel], data: Any, source: Path) -> Any:
+    try:
+        return model.model_validate(data)
+    except ValidationError as error:
+        raise ConfigError(source, _format_validation_error(error)) from None
+
+
+def load_catalog(path: str | Path) -> dict[str, CatalogObject]:
+    """Reads and validates a catalog file.
+
+    Raises:
+        ConfigError: The file is missing, not YAML, or breaks the catalog schema.
+    """
+    path = Path(path)
+    catalog: Catalog = _parse(Catalog, _read_yaml(path), path)
+    return dict(catalog.objects)
+
+
+def _object_extent_range(
+    choice: ObjectChoice, catalog: dict[str, CatalogObject]
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(smallest, largest) full extent of an object choice along x, y, z (m)."""
+    if choice.catalog is not None:
+        size = catalog[choice.catalog].size_m
+        return size, size
+    assert choice.random_box is not None
+    return choice.random_box.size_m.min, choice.random_box.size_m.max
+
+
+def _catalog_problems(config: CellConfig, catalog: dict[str, CatalogObject]) -> list[str]:
+    problems: list[str] = []
+    placed = [(f"shelf_objects.objects[{i}]", c, "shelf") for i, c in enumerate(config.shelf_objects.objects)]
+    placed.append(("table_item.object", config.table_item.object, "table"))
+    for where, choice, role in placed:
+        if choice.catalog is None:
+            continue
+        entry = catalog.get(choice.catalog)
+        if entry is None:
+            problems.append(f"{where}.catalog: unknown catalog object {choice.catalog!r}")
+        elif entry.deformable:
+            problems.append(
+                f"{where}.catalog: {choice.catalog!r} is deformable; deformable objects "
+                "are not simulated yet"
+            )
+        elif entry.role != role:
+            problems.append(
+                f"{where}.catalog: {choice.catalog!r} is a {entry.role} object (its catalog "
+                f"size describes that pose), not a {role} object"
+            )
+    if problems:
+        return problems
+
+    # Upright objects side by side plus the stowed item must leave the required slot.
+    thickest_objects_m = sum(
+        _object_extent_range(choice, catalog)[1][1] for choice in config.shelf_objects.objects
+    )
+    thickest_item_m = _object_extent_range(config.table_item.object, catalog)[1][2]
+    needed_m = thickest_objects_m + thickest_item_m + config.shelf_objects.min_free_slot_m
+    if needed_m > config.shelf.width_m + 1e-9:
+        problems.append(
+            f"shelf.width_m: {config.shelf.width_m} m cannot hold the objects upright "
+            f"({thickest_objects_m:.3f} m at their thickest) plus the item "
+            f"({thickest_item_m:.3f} m) and the free slot ({config.shelf_objects.min_free_slot_m} m)"
+        )
+    deepest_m = max(
+        _object_extent_range(choice, catalog)[1][0] for choice in config.shelf_objects.objects
+    )
+    if deepest_m > config.shelf.depth_m:
+        problems.append(
+            f"shelf.depth_m: {config.shelf.depth_m} m is shallower than the deepest shelf "
+            f"object ({deepest_m:.3f} m)"
+        )
+    return problems
+
+
+def _path_problems(loaded: LoadedCell) -> list[str]:
+    problems = []
+    config = loaded.config
+    if config.demonstration is not None and not loaded.resolve(config.demonstration).is_file():
+        problems.append(f"demonstration: file not found ({config.demonstration})")
+    for skill, checkpoint in config.model.checkpoints.items():
+        if not loaded.resolve(checkpoint).is_file():
+            problems.append(f"model.checkpoints.{skill}: file not found ({checkpoint})")
+    return problems
+
+
+def load_cell(path: str | Path) -> LoadedCell:
+    """Reads, parses and cross-checks a cell file.
+
+    Args:
+        path: The cell YAML file.
+
+    Returns:
+        The validated cell with its catalog.
+
+    Raises:
+        ConfigError: With one line per problem, naming each field by its path.
+    """
+    path = Path(path)
+    data = _read_yaml(path)
+    config: CellConfig = _parse(CellConfig, data, path)
+    catalog = load_catalog(path.parent / CATALOG_RELATIVE_PATH)
+    loaded = LoadedCell(config=config, catalog=catalog, path=path)
+    problems = _catalog_problems(config, catalog) + _path_problems(loaded)
+    if problems:
+        raise ConfigError(path, problems)
+    return loaded

@@ -1,0 +1,386 @@
+"""Strict schema of a cell YAML file (``cell_configs/*.yaml``).
+
+Every model forbids unknown keys, so a typo is an error that names its field path. Units
+are in the field names. Frames: ``_in_world`` is robosuite's world frame (z up, the robot
+base on the -x side of the table looking towards +x); the shelf frame has its origin at
+the centre of the front edge of the shelf board's top face, x into the shelf, y along its
+width, z up.
+
+Cross-field rules that need the object catalog (deformable items, the free slot) live in
+:mod:`executive.config.loading`, which has the catalog at hand.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from skills.parameter_spaces import PARAMETER_SPECS, SKILL_NAMES
+
+SHELF_WIDTH_MIN_M = 0.18
+SHELF_WIDTH_MAX_M = 0.35
+MIN_SHELF_OBJECTS = 2
+MAX_SHELF_OBJECTS = 4
+
+
+class StrictModel(BaseModel):
+    """Base of every config model: unknown keys rejected, values frozen after parsing."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Vector3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
+PositiveVector3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+
+
+class FloatRange(StrictModel):
+    """A closed interval ``[min, max]``; sampling is uniform within it."""
+
+    min: FiniteFloat
+    max: FiniteFloat
+
+    @model_validator(mode="after")
+    def _ordered(self) -> FloatRange:
+        if self.min > self.max:
+            raise ValueError(f"min ({self.min}) must not exceed max ({self.max})")
+        return self
+
+
+class PositiveRange(FloatRange):
+    """A :class:`FloatRange` whose values must be strictly positive."""
+
+    @model_validator(mode="after")
+    def _positive(self) -> PositiveRange:
+        if self.min <= 0:
+            raise ValueError(f"must be positive (got min {self.min})")
+        return self
+
+
+class VectorRange(StrictModel):
+    """Per-axis interval of a 3-vector (e.g. box sizes along x, y, z)."""
+
+    min: PositiveVector3
+    max: PositiveVector3
+
+    @model_validator(mode="after")
+    def _ordered(self) -> VectorRange:
+        for axis, low, high in zip("xyz", self.min, self.max):
+            if low > high:
+                raise ValueError(f"min {axis} ({low}) must not exceed max {axis} ({high})")
+        return self
+
+
+# ---------------------------------------------------------------------------------------
+# Backend
+
+
+class SimBackend(StrictModel):
+    """The robosuite cell."""
+
+    kind: Literal["sim"]
+    control_rate_hz: Annotated[float, Field(gt=0, le=500)] = 20.0  # OSC control rate, Hz
+    settle_steps: Annotated[int, Field(ge=0, le=5000)] = 400  # max physics steps to settle objects
+
+
+class ZenohBackend(StrictModel):
+    """A robot driver reached over eclipse-zenoh (the zenoh robot issue implements it)."""
+
+    kind: Literal["zenoh"]
+    endpoints: list[Annotated[str, Field(pattern=r"^(tcp|udp|quic|tls)/[^\s]+:\d{1,5}$")]] = Field(
+        min_length=1
+    )  # zenoh locators to connect to, e.g. tcp/127.0.0.1:7447
+    key_prefix: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+(/[A-Za-z0-9_.:\-]+)*$")]  # e.g. stow/cell_1
+
+
+Backend = Annotated[SimBackend | ZenohBackend, Field(discriminator="kind")]
+
+
+# ---------------------------------------------------------------------------------------
+# Fixtures
+
+
+class TableConfig(StrictModel):
+    """The table the robot stands at; its +y side edge is where the item lies."""
+
+    size_m: PositiveVector3 = (0.8, 0.8, 0.05)  # full extent x, y and top thickness, m
+    center_xy_in_world_m: tuple[FiniteFloat, FiniteFloat] = (0.0, -0.25)  # centre of the top, m
+    top_height_m: Annotated[float, Field(gt=0.3, lt=1.5)] = 0.8  # height of the top surface, m
+    friction: Annotated[float, Field(gt=0, le=5)] = 1.0  # sliding friction coefficient
+
+
+class ShelfPose(StrictModel):
+    """Where the shelf's frame sits in the world (front-centre of the board's top face)."""
+
+    position_in_world_m: Vector3
+    yaw_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0  # rotation about world z
+
+
+class ShelfConfig(StrictModel):
+    """An open-front, open-top shelf standing on the table."""
+
+    width_m: float  # inner width between the side walls, m (0.18-0.35)
+    depth_m: Annotated[float, Field(ge=0.10, le=0.5)] = 0.25  # inner depth, front to back, m
+    wall_height_m: Annotated[float, Field(ge=0.05, le=0.5)] = 0.18  # side/back wall height above the board, m
+    wall_thickness_m: Annotated[float, Field(ge=0.003, le=0.05)] = 0.01  # m
+    board_thickness_m: Annotated[float, Field(ge=0.003, le=0.05)] = 0.01  # m
+    back_wall: bool = True  # whether the shelf has a back wall
+    inner_height_m: Annotated[float, Field(ge=0.1, le=1.0)] = 0.40  # height above the board that counts as inside, m
+    friction: Annotated[float, Field(gt=0, le=5)] = 0.8  # sliding friction coefficient
+    pose: ShelfPose
+
+    @field_validator("width_m")
+    @classmethod
+    def _width_in_range(cls, value: float) -> float:
+        if not (math.isfinite(value) and SHELF_WIDTH_MIN_M <= value <= SHELF_WIDTH_MAX_M):
+            raise ValueError(
+                f"must be within {SHELF_WIDTH_MIN_M}-{SHELF_WIDTH_MAX_M} m (got {value} m)"
+            )
+        return value
+
+
+# ---------------------------------------------------------------------------------------
+# Objects
+
+
+class RandomBox(StrictModel):
+    """A box whose size and density are drawn per seed."""
+
+    size_m: VectorRange  # full extent x (depth), y (thickness), z (height), m
+    density_kg_m3: PositiveRange  # kg/m^3
+    friction: Annotated[float, Field(gt=0, le=5)] = 0.8
+
+
+class ObjectChoice(StrictModel):
+    """Exactly one of a catalog object (by key) or a random box."""
+
+    catalog: str | None = None  # key in cell_configs/catalog/objects.yaml
+    random_box: RandomBox | None = None
+    tilt_deg: FloatRange | None = None  # overrides the section's tilt range for this object
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ObjectChoice:
+        if (self.catalog is None) == (self.random_box is None):
+            raise ValueError("give exactly one of 'catalog' or 'random_box'")
+        return self
+
+
+class ShelfObjectsConfig(StrictModel):
+    """The 2-4 objects standing or leaning inside the shelf at start."""
+
+    objects: list[ObjectChoice]
+    tilt_deg: FloatRange = FloatRange(min=18.0, max=30.0)  # lean about the shelf's x axis, deg
+    lean_towards: Literal["negative_y", "positive_y", "random"] = "negative_y"  # wall they lean on
+    depth_offset_m: FloatRange = FloatRange(min=-0.01, max=0.01)  # object centre vs shelf mid-depth, m
+    gap_m: Annotated[float, Field(ge=0.0, le=0.02)] = 0.002  # spacing when placed, before settling, m
+    min_free_slot_m: Annotated[float, Field(ge=0.0, le=0.3)] = 0.02  # slot left beside upright objects plus item, m
+
+    @field_validator("objects")
+    @classmethod
+    def _count(cls, value: list[ObjectChoice]) -> list[ObjectChoice]:
+        if not MIN_SHELF_OBJECTS <= len(value) <= MAX_SHELF_OBJECTS:
+            raise ValueError(
+                f"a shelf holds {MIN_SHELF_OBJECTS}-{MAX_SHELF_OBJECTS} objects (got {len(value)})"
+            )
+        return value
+
+    @field_validator("tilt_deg")
+    @classmethod
+    def _tilt_range(cls, value: FloatRange) -> FloatRange:
+        if value.min < 0 or value.max > 60:
+            raise ValueError(f"tilt must lie within 0-60 deg (got {value.min}-{value.max})")
+        return value
+
+
+class TableItemConfig(StrictModel):
+    """The flat item lying on the table, long axis perpendicular to the table's +y edge."""
+
+    object: ObjectChoice
+    center_x_in_world_m: FiniteFloat = -0.28  # item centre along the table edge, m
+    edge_inset_m: FloatRange = FloatRange(min=0.0, max=0.01)  # item end face to table edge, inwards, m
+    yaw_deg: FloatRange = FloatRange(min=-3.0, max=3.0)  # yaw noise about z, deg
+
+
+# ---------------------------------------------------------------------------------------
+# Cameras, skills, thresholds
+
+
+class CameraConfig(StrictModel):
+    """A pinhole camera; calibration (intrinsics, distortion) is the perception issue's."""
+
+    name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
+    position_in_world_m: Vector3
+    look_at_in_world_m: Vector3
+    resolution_px: tuple[Annotated[int, Field(ge=16, le=4096)], Annotated[int, Field(ge=16, le=4096)]] = (
+        320,
+        240,
+    )  # width, height
+    fov_y_deg: Annotated[float, Field(gt=5, lt=170)] = 60.0  # vertical field of view, deg
+
+    @model_validator(mode="after")
+    def _distinct_points(self) -> CameraConfig:
+        if math.dist(self.position_in_world_m, self.look_at_in_world_m) < 1e-3:
+            raise ValueError("look_at_in_world_m must differ from position_in_world_m")
+        return self
+
+
+FallbackName = Literal["replan", "heuristic", "operator", "abort"]
+
+
+class PlannerBudget(StrictModel):
+    """How much search one plan may spend."""
+
+    optimizer: Literal["random_shooting", "cem", "gradient_descent"] = "random_shooting"
+    samples: Annotated[int, Field(ge=1, le=1_000_000)] = 1000  # candidates in total per plan
+    iterations: Annotated[int, Field(ge=1, le=1000)] = 1  # CEM / gradient iterations
+    time_limit_s: Annotated[float, Field(gt=0, le=600)] = 2.0  # wall-clock cap per plan, s
+
+
+class PlannerOverrides(StrictModel):
+    """Partial :class:`PlannerBudget` for a fallback step."""
+
+    optimizer: Literal["random_shooting", "cem", "gradient_descent"] | None = None
+    samples: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
+    iterations: Annotated[int, Field(ge=1, le=1000)] | None = None
+    time_limit_s: Annotated[float, Field(gt=0, le=600)] | None = None
+
+
+class SkillFallback(StrictModel):
+    """A fallback that runs a skill step (e.g. sweep again before transport again)."""
+
+    skill: Literal["sweep", "push", "transport"]
+    bounds: dict[str, tuple[FiniteFloat, FiniteFloat]] | None = None  # parameter bound overrides
+    planner: PlannerOverrides | None = None
+
+    @field_validator("bounds")
+    @classmethod
+    def _known_bounds(
+        cls, value: dict[str, tuple[float, float]] | None, info: ValidationInfo
+    ) -> dict[str, tuple[float, float]] | None:
+        if value is not None and "skill" in info.data:
+            _check_bounds(info.data["skill"], value, require_all=False)
+        return value
+
+
+# Tags of tagged unions; loading.py drops them from error paths (they name no field).
+UNION_TAGS = ("sim", "zenoh", "named_fallback", "skill_fallback")
+
+Fallback = Annotated[
+    Annotated[FallbackName, Tag("named_fallback")] | Annotated[SkillFallback, Tag("skill_fallback")],
+    Discriminator(lambda value: "named_fallback" if isinstance(value, str) else "skill_fallback"),
+]
+
+
+class SkillStep(StrictModel):
+    """One step of the skill sequence with its parameter bounds and recovery."""
+
+    skill: Literal["sweep", "push", "transport"]
+    bounds: dict[str, tuple[FiniteFloat, FiniteFloat]]  # parameter name -> (min, max), in its unit
+    max_duration_s: Annotated[float, Field(gt=0, le=120)]  # T_skl: execution time limit, s
+    retry: Annotated[int, Field(ge=0, le=10)] = 0  # extra attempts, each re-perceived and re-planned
+    fallbacks: list[Fallback] = []  # tried in order once retries are spent
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds_complete(
+        cls, value: dict[str, tuple[float, float]], info: ValidationInfo
+    ) -> dict[str, tuple[float, float]]:
+        if "skill" in info.data:
+            _check_bounds(info.data["skill"], value, require_all=True)
+        return value
+
+
+def _check_bounds(
+    skill: str, bounds: dict[str, tuple[float, float]], *, require_all: bool
+) -> None:
+    specs = {spec.name: spec for spec in PARAMETER_SPECS[skill]}
+    unknown = sorted(set(bounds) - set(specs))
+    if unknown:
+        raise ValueError(f"unknown {skill} parameter(s) {unknown}; expected {sorted(specs)}")
+    missing = sorted(set(specs) - set(bounds))
+    if require_all and missing:
+        raise ValueError(f"missing bounds for {skill} parameter(s) {missing}")
+    for name, (low, high) in bounds.items():
+        spec = specs[name]
+        if low > high:
+            raise ValueError(f"{name}: min ({low}) must not exceed max ({high})")
+        if low < spec.hard_min or high > spec.hard_max:
+            raise ValueError(
+                f"{name}: ({low}, {high}) outside the hard limits "
+                f"({spec.hard_min}, {spec.hard_max}) of {skill}"
+            )
+
+
+class SuccessConfig(StrictModel):
+    """The cell's success check (the paper's: every object inside and upright)."""
+
+    max_tilt_deg: Annotated[float, Field(gt=0, le=90)] = 10.0  # allowed tilt from upright, deg
+    in_shelf_margin_m: Annotated[float, Field(ge=0, le=0.1)] = 0.01  # corners may protrude this far, m
+
+
+class ModelConfig(StrictModel):
+    """Which learned dynamics model plans each skill (the dynamics issue ships them)."""
+
+    kind: Literal["ours", "robocraft", "object"] = "ours"
+    checkpoints: dict[Literal["sweep", "push", "transport"], str] = {}  # skill -> checkpoint path
+
+
+class PerceptionConfig(StrictModel):
+    """Where the Perceive step gets the scene state."""
+
+    source: Literal["ground_truth", "vision"] = "ground_truth"
+
+
+# ---------------------------------------------------------------------------------------
+# The cell
+
+
+class CellConfig(StrictModel):
+    """One stowing cell: fixtures, objects, cameras, skills and how success is judged."""
+
+    cell_id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+$")]
+    description: str = ""
+    seed: Annotated[int, Field(ge=0, lt=2**32)] = 0  # default scene seed
+    backend: Backend = SimBackend(kind="sim")
+    table: TableConfig = TableConfig()
+    shelf: ShelfConfig
+    shelf_objects: ShelfObjectsConfig
+    table_item: TableItemConfig
+    cameras: list[CameraConfig] = Field(min_length=1)
+    skills: list[SkillStep] = Field(min_length=1)
+    success: SuccessConfig = SuccessConfig()
+    planner: PlannerBudget = PlannerBudget()
+    model: ModelConfig = ModelConfig()
+    demonstration: str | None = None  # path of the demonstration file (the planner issue's)
+    perception: PerceptionConfig = PerceptionConfig()
+
+    @field_validator("skills")
+    @classmethod
+    def _ordered_subset(cls, value: list[SkillStep]) -> list[SkillStep]:
+        names = [step.skill for step in value]
+        if len(set(names)) != len(names):
+            raise ValueError(f"each skill may appear once (got {names})")
+        order = [SKILL_NAMES.index(name) for name in names]
+        if order != sorted(order):
+            raise ValueError(f"skills must keep the order sweep, push, transport (got {names})")
+        return value
+
+    @field_validator("cameras")
+    @classmethod
+    def _unique_cameras(cls, value: list[CameraConfig]) -> list[CameraConfig]:
+        names = [camera.name for camera in value]
+        if len(set(names)) != len(names):
+            raise ValueError(f"camera names must be unique (got {names})")
+        return value
