@@ -41,10 +41,10 @@ cameras:
     resolution_px: [320, 240]
     fov_y_deg: 45
   - name: side
-    position_in_world_m: [-0.25, -0.05, 1.25]
-    look_at_in_world_m: [0.12, -0.05, 0.92]
+    position_in_world_m: [-0.05, 0.40, 1.30]
+    look_at_in_world_m: [0.12, -0.05, 0.90]
     resolution_px: [320, 240]
-    fov_y_deg: 60
+    fov_y_deg: 50
 skills:
   - skill: sweep
     bounds: {y_m: [-0.15, 0.15], h_m: [0.03, 0.08], d_m: [0.0, 0.15], theta_deg: [-30, 30]}

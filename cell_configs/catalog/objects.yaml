@@ -6,9 +6,10 @@
 #   role: table  -> lying flat on the table: x = along the table edge, y = long axis
 #                   (perpendicular to the edge), z = thickness.
 # Shapes: boxes are boxes; the lint roller and the Clorox bottle are composites of
-# cylinders (and a box), each part inside the bounding size. Masses are estimates from
-# retail listings of similar products (the paper gives none); density follows from mass and
-# the parts' volume. The plush toys are deformable: cells that use them are rejected until
+# cylinders and boxes, each part inside the bounding size. Parts may overlap: density is
+# mass over the parts' summed volume, as MuJoCo sums its geoms' masses, so the simulated
+# mass equals mass_kg. Masses are estimates from retail listings of similar products (the
+# paper gives none). The plush toys are deformable: cells that use them are rejected until
 # deformable simulation exists.
 version: 1
 objects:
@@ -24,23 +25,25 @@ objects:
     size_m: [0.110, 0.050, 0.230]
     mass_kg: 0.16
     rgba: [0.20, 0.35, 0.80, 1.0]
-    # Standing on its handle: a handle cylinder below a roller cylinder whose axis runs
-    # along x (the roller's 0.11 m length), 0.05 m in diameter.
+    # Standing on its roller: a roller cylinder whose axis runs along x (the roller's
+    # 0.11 m length, 0.05 m in diameter) below a handle cylinder.
     parts:
-      - {shape: cylinder, axis: z, radius_m: 0.014, length_m: 0.180, center_m: [0.0, 0.0, -0.025]}
-      - {shape: cylinder, axis: x, radius_m: 0.025, length_m: 0.110, center_m: [0.0, 0.0, 0.090]}
+      - {shape: cylinder, axis: x, radius_m: 0.025, length_m: 0.110, center_m: [0.0, 0.0, -0.090]}
+      - {shape: cylinder, axis: z, radius_m: 0.014, length_m: 0.180, center_m: [0.0, 0.0, 0.025]}
   clorox_bottle:
     display_name: Clorox bottle
     role: table
     size_m: [0.065, 0.255, 0.055]
     mass_kg: 0.45
     rgba: [0.95, 0.95, 0.95, 1.0]
-    # Lying on its side, axis along y: body, shoulder-to-neck and cap as cylinders, and a
-    # flat handle strap on the -x side that gives the listed 0.065 m length.
+    # A jug lying on its side, axis along y. Its 0.065 x 0.055 m cross-section is a
+    # stadium: two cylinders (r = 0.0275 m) 0.01 m apart joined by a box, so it lies still
+    # on its flat instead of rolling; a thinner cylinder is the neck and cap.
     parts:
+      - {shape: cylinder, axis: y, radius_m: 0.0275, length_m: 0.190, center_m: [-0.005, -0.0325, 0.0]}
       - {shape: cylinder, axis: y, radius_m: 0.0275, length_m: 0.190, center_m: [0.005, -0.0325, 0.0]}
-      - {shape: cylinder, axis: y, radius_m: 0.014, length_m: 0.065, center_m: [0.005, 0.095, 0.0]}
-      - {shape: box, size_m: [0.010, 0.120, 0.020], center_m: [-0.0275, -0.030, 0.0]}
+      - {shape: box, size_m: [0.010, 0.190, 0.055], center_m: [0.0, -0.0325, 0.0]}
+      - {shape: cylinder, axis: y, radius_m: 0.014, length_m: 0.065, center_m: [0.0, 0.095, 0.0]}
   cheezit_box:
     display_name: Cheez-it box
     role: shelf

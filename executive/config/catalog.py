@@ -81,7 +81,7 @@ class CatalogObject(StrictModel):
         return self
 
     def volume_m3(self) -> float:
-        """Volume of the solid (sum of parts, or the box), m^3."""
+        """Summed volume of the parts (or the box), m^3; MuJoCo sums geom masses the same way."""
         if not self.parts:
             return math.prod(self.size_m)
         return sum(part.volume_m3() for part in self.parts)

@@ -92,7 +92,8 @@ class SimBackend(StrictModel):
 
     kind: Literal["sim"]
     control_rate_hz: Annotated[float, Field(gt=0, le=500)] = 20.0  # OSC control rate, Hz
-    settle_steps: Annotated[int, Field(ge=0, le=5000)] = 400  # max physics steps to settle objects
+    settle_steps: Annotated[int, Field(ge=0, le=5000)] = 1000  # max physics steps to settle objects
+    multiccd: bool = True  # MuJoCo multi-point convex collision: cylinders rest without chatter
 
 
 class ZenohBackend(StrictModel):
@@ -119,6 +120,12 @@ class TableConfig(StrictModel):
     center_xy_in_world_m: tuple[FiniteFloat, FiniteFloat] = (0.0, -0.25)  # centre of the top, m
     top_height_m: Annotated[float, Field(gt=0.3, lt=1.5)] = 0.8  # height of the top surface, m
     friction: Annotated[float, Field(gt=0, le=5)] = 1.0  # sliding friction coefficient
+
+
+class RobotConfig(StrictModel):
+    """The arm: a Kinova Gen3 (robosuite ``Kinova3``) with a Robotiq 2F-85 gripper."""
+
+    base_xy_in_world_m: tuple[FiniteFloat, FiniteFloat] = (-0.56, 0.0)  # base on the floor mount, m
 
 
 class ShelfPose(StrictModel):
@@ -211,6 +218,7 @@ class TableItemConfig(StrictModel):
     center_x_in_world_m: FiniteFloat = -0.28  # item centre along the table edge, m
     edge_inset_m: FloatRange = FloatRange(min=0.0, max=0.01)  # item end face to table edge, inwards, m
     yaw_deg: FloatRange = FloatRange(min=-3.0, max=3.0)  # yaw noise about z, deg
+    upright_axis: Literal["x", "y"] = "y"  # the item's own axis that points up once stowed
 
 
 # ---------------------------------------------------------------------------------------
@@ -354,6 +362,7 @@ class CellConfig(StrictModel):
     description: str = ""
     seed: Annotated[int, Field(ge=0, lt=2**32)] = 0  # default scene seed
     backend: Backend = SimBackend(kind="sim")
+    robot: RobotConfig = RobotConfig()
     table: TableConfig = TableConfig()
     shelf: ShelfConfig
     shelf_objects: ShelfObjectsConfig

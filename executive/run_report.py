@@ -1,0 +1,109 @@
+"""The run report: the JSON contract of ``executive run`` that every later issue keeps.
+
+Keys (all always present): ``success`` (bool, from the success check only), ``seed``,
+``cell`` (id), ``duration_s``; ``objects``: per object ``name``, ``kind``, ``role``,
+``in_shelf``, ``protrusion_m``, ``tilt_deg``, ``position_m`` and ``goal_error_mm`` (null
+until goals exist); ``steps``: per skill step ``skill``, ``params``, ``status``,
+``attempts``, ``fallbacks`` (what ran), ``plan_time_s``, ``predicted_error_mm``,
+``achieved_error_mm`` (null where not applicable); ``operator_request`` (null, or why the run
+stopped for a person). ``--trials`` wraps reports as ``{"trials": [...], "success_rate": x}``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from executive.config.schema import CellConfig
+from executive.success_check import SuccessReport
+
+REPORT_VERSION = 1
+STEP_STATUSES = ("not_run", "succeeded", "failed", "interrupted")
+
+
+def not_run_step(skill: str) -> dict[str, Any]:
+    """The entry of a configured step that did not execute."""
+    return {
+        "skill": skill,
+        "params": None,
+        "status": "not_run",
+        "attempts": 0,
+        "fallbacks": [],
+        "plan_time_s": None,
+        "predicted_error_mm": None,
+        "achieved_error_mm": None,
+    }
+
+
+def build_report(
+    *,
+    config: CellConfig,
+    seed: int,
+    duration_s: float,
+    verdict: SuccessReport,
+    kinds: dict[str, str],
+    roles: dict[str, str],
+    steps: list[dict[str, Any]],
+    operator_request: str | None = None,
+    notes: list[str] | None = None,
+) -> dict[str, Any]:
+    """Assembles one run's report.
+
+    Args:
+        config: The cell that ran.
+        seed: The scene seed.
+        duration_s: Wall time of the run.
+        verdict: The success check of the final scene.
+        kinds: Object name -> catalog key or ``random_box``.
+        roles: Object name -> ``shelf`` or ``item``.
+        steps: One entry per configured skill step (see :func:`not_run_step`).
+        operator_request: Why the run stopped for a person, if it did.
+        notes: Free-text remarks for people (not part of the contract).
+    """
+    return {
+        "report_version": REPORT_VERSION,
+        "success": bool(verdict.success),
+        "seed": seed,
+        "cell": config.cell_id,
+        "duration_s": round(duration_s, 4),
+        "objects": [
+            {
+                "name": v.name,
+                "kind": kinds[v.name],
+                "role": roles[v.name],
+                "in_shelf": v.in_shelf,
+                "protrusion_m": round(v.protrusion_m, 5),
+                "tilt_deg": round(v.tilt_deg, 3),
+                "position_m": [round(c, 5) for c in v.position_in_world_m],
+                "goal_error_mm": None,
+            }
+            for v in verdict.objects
+        ],
+        "steps": steps,
+        "operator_request": operator_request,
+        "notes": notes or [],
+    }
+
+
+def trials_report(reports: list[dict[str, Any]]) -> dict[str, Any]:
+    """Wraps several runs: ``{"trials": [...], "success_rate": x}``."""
+    successes = sum(1 for report in reports if report["success"])
+    return {"trials": reports, "success_rate": successes / len(reports) if reports else 0.0}
+
+
+def write_json_atomically(path: str | Path, payload: dict[str, Any]) -> None:
+    """Writes JSON to ``path`` through a temporary file, so a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            json.dump(payload, stream, indent=2)
+            stream.write("\n")
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,200 @@
+"""The scene as skills, planners and verifiers see it: object poses, shelf geometry, gripper.
+
+A :class:`SceneState` is a frozen snapshot; the simulator, a vision pipeline or a real robot
+produce it. Quaternions are ``(w, x, y, z)``; positions are metres in the world frame unless
+the name says otherwise. The shelf frame has its origin at the centre of the front edge of
+the board's top face, x into the shelf, y along its width, z up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+ObjectRole = Literal["shelf", "item", "fixture"]
+"""``shelf``: stood in the shelf at start; ``item``: the flat item to stow; ``fixture``: a
+static part of the cell (table top, shelf board and walls)."""
+
+
+def quaternion_to_matrix(quaternion_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion.
+
+    Args:
+        quaternion_wxyz: Shape (..., 4), (w, x, y, z); normalised here.
+
+    Returns:
+        Shape (..., 3, 3).
+    """
+    q = np.asarray(quaternion_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix of shape (3, 3)."""
+    m = np.asarray(rotation, dtype=float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    quaternion = np.array(q)
+    quaternion /= np.linalg.norm(quaternion)
+    return quaternion if quaternion[0] >= 0 else -quaternion
+
+
+def rotation_about(axis: Literal["x", "y", "z"], angle_rad: float) -> np.ndarray:
+    """Rotation matrix (3, 3) about a principal axis by ``angle_rad`` (right-handed)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+@dataclass(frozen=True)
+class ObjectState:
+    """One dynamic object.
+
+    Attributes:
+        name: Unique name in the scene (also its MuJoCo body prefix in sim).
+        role: ``shelf``, ``item`` or ``fixture`` (static).
+        size_m: Bounding box full extent along the object's own x, y, z, shape (3,).
+        position_in_world_m: Centre of the bounding box, shape (3,).
+        quaternion_wxyz_in_world: Orientation, shape (4,).
+        upright_axis: Index (0, 1, 2) of the object's own axis that points up when it
+            stands upright in the shelf (z for shelf objects, the long axis y for the item).
+    """
+
+    name: str
+    role: ObjectRole
+    size_m: tuple[float, float, float]
+    position_in_world_m: tuple[float, float, float]
+    quaternion_wxyz_in_world: tuple[float, float, float, float]
+    upright_axis: int
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether the object moves (fixtures do not)."""
+        return self.role != "fixture"
+
+    def rotation_in_world(self) -> np.ndarray:
+        """Rotation matrix (3, 3), object frame to world."""
+        return quaternion_to_matrix(np.array(self.quaternion_wxyz_in_world))
+
+    def tilt_deg(self) -> float:
+        """Angle between the object's upright axis and world vertical, 0-90 deg."""
+        axis = self.rotation_in_world()[:, self.upright_axis]
+        return math.degrees(math.acos(min(1.0, abs(float(axis[2])))))
+
+    def corners_in_world_m(self) -> np.ndarray:
+        """The 8 corners of the bounding box in world frame, shape (8, 3)."""
+        half = np.array(self.size_m) / 2
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        return np.array(self.position_in_world_m) + (signs * half) @ self.rotation_in_world().T
+
+
+@dataclass(frozen=True)
+class ShelfGeometry:
+    """The shelf's inner volume and pose.
+
+    Attributes:
+        position_in_world_m: Shelf frame origin (front-centre of the board top), shape (3,).
+        yaw_rad: Rotation of the shelf frame about world z.
+        width_m: Inner width between the side walls.
+        depth_m: Inner depth from the open front to the back.
+        inner_height_m: Height above the board that counts as inside (the top is open).
+    """
+
+    position_in_world_m: tuple[float, float, float]
+    yaw_rad: float
+    width_m: float
+    depth_m: float
+    inner_height_m: float
+
+    def to_shelf_frame(self, points_in_world_m: np.ndarray) -> np.ndarray:
+        """Transforms points of shape (..., 3) from world to shelf frame."""
+        rotation = rotation_about("z", self.yaw_rad)
+        return (np.asarray(points_in_world_m) - np.array(self.position_in_world_m)) @ rotation
+
+    def to_world_frame(self, points_in_shelf_m: np.ndarray) -> np.ndarray:
+        """Transforms points of shape (..., 3) from shelf to world frame."""
+        rotation = rotation_about("z", self.yaw_rad)
+        return np.asarray(points_in_shelf_m) @ rotation.T + np.array(self.position_in_world_m)
+
+    def protrusion_m(self, points_in_world_m: np.ndarray) -> float:
+        """How far the worst of ``points`` (N, 3) lies outside the inner volume (0 if inside)."""
+        p = self.to_shelf_frame(points_in_world_m)
+        half_width = self.width_m / 2
+        outside = np.stack(
+            [
+                -p[:, 0],
+                p[:, 0] - self.depth_m,
+                np.abs(p[:, 1]) - half_width,
+                -p[:, 2],
+                p[:, 2] - self.inner_height_m,
+            ],
+            axis=1,
+        )
+        return float(max(0.0, outside.max()))
+
+
+@dataclass(frozen=True)
+class GripperState:
+    """The end effector.
+
+    Attributes:
+        position_in_world_m: Grip site position, shape (3,).
+        quaternion_wxyz_in_world: Grip site orientation, shape (4,).
+        fingerpad_distance_m: Distance between the two finger pads' centres.
+    """
+
+    position_in_world_m: tuple[float, float, float]
+    quaternion_wxyz_in_world: tuple[float, float, float, float]
+    fingerpad_distance_m: float
+
+
+@dataclass(frozen=True)
+class SceneState:
+    """A snapshot of the cell.
+
+    Attributes:
+        objects: Every dynamic object (shelf objects first, the item last).
+        fixtures: The static boxes of the cell (table top, shelf board and walls).
+        shelf: The shelf's geometry.
+        gripper: The end effector, or None where unknown (e.g. vision without a robot).
+        time_s: Simulated or wall time the snapshot was taken at.
+    """
+
+    objects: tuple[ObjectState, ...]
+    fixtures: tuple[ObjectState, ...]
+    shelf: ShelfGeometry
+    gripper: GripperState | None
+    time_s: float
+
+    def object(self, name: str) -> ObjectState:
+        """Returns the object called ``name``; raises KeyError if absent."""
+        for candidate in self.objects:
+            if candidate.name == name:
+                return candidate
+        raise KeyError(name)

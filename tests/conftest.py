@@ -1,0 +1,8 @@
+"""Puts the repository root on sys.path until the project is pip-installed."""
+
+import sys
+from pathlib import Path
+
+_ROOT = str(Path(__file__).resolve().parents[1])
+if _ROOT not in sys.path:
+    sys.path.insert(0, _ROOT)
