@@ -1,0 +1,1 @@
+"""The stowing executive: cell configs, the run, the CLI and the robot backends."""

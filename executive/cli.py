@@ -44,7 +44,9 @@ def summarise(cell: LoadedCell) -> str:
     config = cell.config
     backend = config.backend
     backend_text = (
-        f"sim ({backend.control_rate_hz:g} Hz)" if backend.kind == "sim" else f"zenoh {backend.endpoints} {backend.key_prefix}"
+        f"sim ({backend.control_rate_hz:g} Hz)"
+        if backend.kind == "sim"
+        else f"zenoh {backend.endpoints} {backend.key_prefix}"
     )
     shelf = config.shelf
     objects = ", ".join(_describe_object(cell, choice) for choice in config.shelf_objects.objects)
@@ -129,7 +131,9 @@ def command_run(args: argparse.Namespace) -> int:
         return EXIT_TASK_FAILED
     payload = trials_report(reports) if args.trials else reports[0]
     if args.trials:
-        print(f"success rate: {payload['success_rate']:.2f} over {len(reports)} seeds ({seeds[0]}..{seeds[-1]})")
+        print(
+            f"success rate: {payload['success_rate']:.2f} over {len(reports)} seeds ({seeds[0]}..{seeds[-1]})"
+        )
     if args.report:
         write_json_atomically(args.report, payload)
         print(f"report written to {args.report}")
@@ -149,7 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="run a cell and report the outcome")
     run.add_argument("cell", type=Path, metavar="CELL.yaml")
     run.add_argument("--seed", type=_non_negative_int, help="scene seed (default: the cell's seed)")
-    run.add_argument("--trials", type=_positive_int, help="run seeds SEED..SEED+N-1 and report the success rate")
+    run.add_argument(
+        "--trials", type=_positive_int, help="run seeds SEED..SEED+N-1 and report the success rate"
+    )
     run.add_argument("--report", type=Path, help="write the run report as JSON")
     run.set_defaults(handler=command_run)
     return parser

@@ -57,8 +57,10 @@ def main() -> int:
     if not found:
         import torch
 
-        print(f"environment ok: torch {torch.__version__}, mujoco {metadata.version('mujoco')}, "
-              f"robosuite {metadata.version('robosuite')}, one cv2 with SIFT, MUJOCO_GL={os.environ['MUJOCO_GL']}")
+        print(
+            f"environment ok: torch {torch.__version__}, mujoco {metadata.version('mujoco')}, "
+            f"robosuite {metadata.version('robosuite')}, one cv2 with SIFT, MUJOCO_GL={os.environ['MUJOCO_GL']}"
+        )
     return 1 if found else 0
 
 

@@ -71,6 +71,4 @@ def check_success(scene: SceneState, *, max_tilt_deg: float, in_shelf_margin_m: 
                 position_in_world_m=tuple(float(v) for v in obj.position_in_world_m),
             )
         )
-    return SuccessReport(
-        success=bool(verdicts) and all(v.success for v in verdicts), objects=tuple(verdicts)
-    )
+    return SuccessReport(success=bool(verdicts) and all(v.success for v in verdicts), objects=tuple(verdicts))

@@ -1,0 +1,1 @@
+"""Learned object-interaction dynamics: particles, graphs, the GNN and its baselines."""

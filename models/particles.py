@@ -52,9 +52,7 @@ class SolidPart:
         )
 
 
-def sample_particles(
-    parts: tuple[SolidPart, ...], count: int, rng: np.random.Generator
-) -> np.ndarray:
+def sample_particles(parts: tuple[SolidPart, ...], count: int, rng: np.random.Generator) -> np.ndarray:
     """Samples ``count`` points uniformly inside the union of ``parts``.
 
     Rejection sampling from the parts' joint bounding box, so the density is uniform over

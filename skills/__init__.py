@@ -1,0 +1,1 @@
+"""Behavior primitives (sweep, push, transport): parameter spaces and scene state."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from executive.config.schema import PositiveFloat, PositiveVector3, StrictModel, Vector3
 
@@ -30,7 +30,8 @@ class CatalogPart(StrictModel):
 
     @model_validator(mode="after")
     def _fields_for_shape(self) -> CatalogPart:
-        if self.shape == "box" and (self.size_m is None or self.radius_m or self.length_m):
+        cylinder_fields = (self.radius_m, self.length_m, self.axis)
+        if self.shape == "box" and (self.size_m is None or any(v is not None for v in cylinder_fields)):
             raise ValueError("a box part takes size_m only")
         if self.shape == "cylinder" and (
             self.size_m is not None or None in (self.radius_m, self.length_m, self.axis)
@@ -44,9 +45,7 @@ class CatalogPart(StrictModel):
             assert self.size_m is not None
             return self.size_m
         diameter = 2 * float(self.radius_m or 0.0)
-        return tuple(
-            float(self.length_m or 0.0) if axis == self.axis else diameter for axis in "xyz"
-        )  # type: ignore[return-value]
+        return tuple(float(self.length_m or 0.0) if axis == self.axis else diameter for axis in "xyz")  # type: ignore[return-value]
 
     def volume_m3(self) -> float:
         """Volume of the part (m^3)."""
@@ -71,13 +70,9 @@ class CatalogObject(StrictModel):
     @model_validator(mode="after")
     def _parts_inside_box(self) -> CatalogObject:
         for index, part in enumerate(self.parts or []):
-            for axis, center, extent, box in zip(
-                "xyz", part.center_m, part.extent_m(), self.size_m
-            ):
+            for axis, center, extent, box in zip("xyz", part.center_m, part.extent_m(), self.size_m):
                 if abs(center) + extent / 2 > box / 2 + _PART_TOLERANCE_M:
-                    raise ValueError(
-                        f"part {index} sticks out of the {box} m bounding box along {axis}"
-                    )
+                    raise ValueError(f"part {index} sticks out of the {box} m bounding box along {axis}")
         return self
 
     def volume_m3(self) -> float:
@@ -96,3 +91,11 @@ class Catalog(StrictModel):
 
     version: Literal[1]
     objects: dict[Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")], CatalogObject]
+
+    @field_validator("version", mode="before")
+    @classmethod
+    def _not_a_boolean(cls, value: object) -> object:
+        # NB: Literal[1] accepts True (True == 1), even in strict mode.
+        if isinstance(value, bool):
+            raise ValueError(f"version must be the number {CATALOG_VERSION} (got {value!r})")
+        return value

@@ -11,6 +11,7 @@ file's folder; the catalog is ``catalog/objects.yaml`` beside the cell file.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from executive.config.catalog import Catalog, CatalogObject
-from executive.config.schema import UNION_TAGS, CellConfig, ObjectChoice
+from executive.config.schema import CellConfig, ObjectChoice, SkillFallback
 
 CATALOG_RELATIVE_PATH = Path("catalog") / "objects.yaml"
 
@@ -29,8 +30,9 @@ class ConfigError(Exception):
 
     def __init__(self, source: str | Path, problems: list[str]):
         self.source = str(source)
-        self.problems = problems
-        super().__init__("\n".join(f"{self.source}: {line}" for line in problems))
+        # One line per problem, whatever a value contained (e.g. a path with a newline).
+        self.problems = [line.replace("\r", "\\r").replace("\n", "\\n") for line in problems]
+        super().__init__("\n".join(f"{self.source}: {line}" for line in self.problems))
 
 
 @dataclass(frozen=True)
@@ -53,15 +55,22 @@ class LoadedCell:
         return candidate if candidate.is_absolute() else (self.path.parent / candidate)
 
 
+def _is_union_tag(location: tuple[Any, ...], index: int) -> bool:
+    """Whether ``location[index]`` is the tag pydantic inserts after a tagged union field."""
+    item = location[index]
+    if item in ("sim", "zenoh"):
+        return index >= 1 and location[index - 1] == "backend"
+    if item in ("named_fallback", "skill_fallback"):
+        return index >= 2 and location[index - 2] == "fallbacks"
+    return False
+
+
 def _format_location(location: tuple[Any, ...]) -> str:
     parts: list[str] = []
-    for item in location:
+    for index, item in enumerate(location):
         if isinstance(item, int):
             parts.append(f"[{item}]")
-        else:
-            # Discriminated unions add the tag as a path element; it names no field.
-            if item in UNION_TAGS:
-                continue
+        elif not _is_union_tag(location, index):
             parts.append(("." if parts else "") + str(item))
     return "".join(parts) or "(top level)"
 
@@ -77,9 +86,7 @@ def _format_validation_error(error: ValidationError) -> list[str]:
         elif detail["type"] == "missing":
             message = "required field is missing"
         value = detail.get("input")
-        if detail["type"] not in ("missing", "extra_forbidden") and not isinstance(
-            value, (dict, list)
-        ):
+        if detail["type"] not in ("missing", "extra_forbidden") and not isinstance(value, (dict, list)):
             message = f"{message} (got {value!r})" if "(got" not in message else message
         lines.append(f"{_format_location(tuple(detail['loc']))}: {message}")
     return _deduplicate(lines)
@@ -88,6 +95,21 @@ def _format_validation_error(error: ValidationError) -> list[str]:
 def _deduplicate(lines: list[str]) -> list[str]:
     seen: set[str] = set()
     return [line for line in lines if not (line in seen or seen.add(line))]
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe YAML loader that rejects a key given twice (PyYAML keeps the last silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 def _read_yaml(path: Path) -> Any:
@@ -100,7 +122,7 @@ def _read_yaml(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as error:
         raise ConfigError(path, [f"cannot read: {error}"]) from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
@@ -113,9 +135,21 @@ def _read_yaml(path: Path) -> Any:
 
 def _parse(model: type[BaseModel], data: Any, source: Path) -> Any:
     try:
-        return model.model_validate(data)
+        return parse_data(model, data)
     except ValidationError as error:
         raise ConfigError(source, _format_validation_error(error)) from None
+
+
+def parse_data(model: type[BaseModel], data: Any) -> Any:
+    """Validates plain data (as read from YAML) against a strict config model.
+
+    Goes through JSON so strict mode accepts lists for tuples; YAML values JSON cannot hold
+    (dates) become strings, which the schema then rejects where it wants numbers.
+
+    Raises:
+        pydantic.ValidationError: The data breaks the schema.
+    """
+    return model.model_validate_json(json.dumps(data, default=str))
 
 
 def load_catalog(path: str | Path) -> dict[str, CatalogObject]:
@@ -152,8 +186,7 @@ def _catalog_problems(config: CellConfig, catalog: dict[str, CatalogObject]) -> 
             problems.append(f"{where}.catalog: unknown catalog object {choice.catalog!r}")
         elif entry.deformable:
             problems.append(
-                f"{where}.catalog: {choice.catalog!r} is deformable; deformable objects "
-                "are not simulated yet"
+                f"{where}.catalog: {choice.catalog!r} is deformable; deformable objects are not simulated yet"
             )
         elif entry.role != role:
             problems.append(
@@ -175,15 +208,25 @@ def _catalog_problems(config: CellConfig, catalog: dict[str, CatalogObject]) -> 
             f"({thickest_objects_m:.3f} m at their thickest) plus the item "
             f"({thickest_item_m:.3f} m) and the free slot ({config.shelf_objects.min_free_slot_m} m)"
         )
-    deepest_m = max(
-        _object_extent_range(choice, catalog)[1][0] for choice in config.shelf_objects.objects
-    )
+    deepest_m = max(_object_extent_range(choice, catalog)[1][0] for choice in config.shelf_objects.objects)
     if deepest_m > config.shelf.depth_m:
         problems.append(
             f"shelf.depth_m: {config.shelf.depth_m} m is shallower than the deepest shelf "
             f"object ({deepest_m:.3f} m)"
         )
     return problems
+
+
+def _fallback_problems(config: CellConfig) -> list[str]:
+    """A skill fallback must name a step of the cell: it reuses that step's bounds."""
+    steps = {step.skill for step in config.skills}
+    return [
+        f"skills[{index}].fallbacks[{position}].skill: {fallback.skill!r} is not a step of "
+        "this cell (a fallback skill reuses its step's bounds)"
+        for index, step in enumerate(config.skills)
+        for position, fallback in enumerate(step.fallbacks)
+        if isinstance(fallback, SkillFallback) and fallback.skill not in steps
+    ]
 
 
 def _path_problems(loaded: LoadedCell) -> list[str]:
@@ -214,7 +257,7 @@ def load_cell(path: str | Path) -> LoadedCell:
     config: CellConfig = _parse(CellConfig, data, path)
     catalog = load_catalog(path.parent / CATALOG_RELATIVE_PATH)
     loaded = LoadedCell(config=config, catalog=catalog, path=path)
-    problems = _catalog_problems(config, catalog) + _path_problems(loaded)
+    problems = _fallback_problems(config) + _catalog_problems(config, catalog) + _path_problems(loaded)
     if problems:
         raise ConfigError(path, problems)
     return loaded

@@ -16,6 +16,7 @@ import math
 from typing import Annotated, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Discriminator,
@@ -35,9 +36,14 @@ MAX_SHELF_OBJECTS = 4
 
 
 class StrictModel(BaseModel):
-    """Base of every config model: unknown keys rejected, values frozen after parsing."""
+    """Base of every config model: unknown keys rejected, no type coercion ("0.3" is not a
+    number, ``true`` is not 1), values frozen after parsing.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    NB: strict mode only accepts lists for tuples in JSON mode, so files are validated
+    through :func:`executive.config.loading.parse_cell_data` (YAML -> JSON -> model).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -69,6 +75,16 @@ class PositiveRange(FloatRange):
         return self
 
 
+class TiltRange(FloatRange):
+    """A tilt interval in degrees, within 0-60."""
+
+    @model_validator(mode="after")
+    def _plausible(self) -> TiltRange:
+        if self.min < 0 or self.max > 60:
+            raise ValueError(f"tilt must lie within 0-60 deg (got {self.min}-{self.max})")
+        return self
+
+
 class VectorRange(StrictModel):
     """Per-axis interval of a 3-vector (e.g. box sizes along x, y, z)."""
 
@@ -96,13 +112,23 @@ class SimBackend(StrictModel):
     multiccd: bool = True  # MuJoCo multi-point convex collision: cylinders rest without chatter
 
 
+def _check_port(endpoint: str) -> str:
+    port = int(endpoint.rsplit(":", 1)[1])
+    if not 1 <= port <= 65535:
+        raise ValueError(f"port must be within 1-65535 (got {port})")
+    return endpoint
+
+
+ZenohEndpoint = Annotated[
+    str, Field(pattern=r"^(tcp|udp|quic|tls)/[^\s]+:\d{1,5}$"), AfterValidator(_check_port)
+]
+
+
 class ZenohBackend(StrictModel):
     """A robot driver reached over eclipse-zenoh (the zenoh robot issue implements it)."""
 
     kind: Literal["zenoh"]
-    endpoints: list[Annotated[str, Field(pattern=r"^(tcp|udp|quic|tls)/[^\s]+:\d{1,5}$")]] = Field(
-        min_length=1
-    )  # zenoh locators to connect to, e.g. tcp/127.0.0.1:7447
+    endpoints: list[ZenohEndpoint] = Field(min_length=1)  # zenoh locators, e.g. tcp/127.0.0.1:7447
     key_prefix: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+(/[A-Za-z0-9_.:\-]+)*$")]  # e.g. stow/cell_1
 
 
@@ -144,7 +170,9 @@ class ShelfConfig(StrictModel):
     wall_thickness_m: Annotated[float, Field(ge=0.003, le=0.05)] = 0.01  # m
     board_thickness_m: Annotated[float, Field(ge=0.003, le=0.05)] = 0.01  # m
     back_wall: bool = True  # whether the shelf has a back wall
-    inner_height_m: Annotated[float, Field(ge=0.1, le=1.0)] = 0.40  # height above the board that counts as inside, m
+    inner_height_m: Annotated[float, Field(ge=0.1, le=1.0)] = (
+        0.40  # height above the board that counts as inside, m
+    )
     friction: Annotated[float, Field(gt=0, le=5)] = 0.8  # sliding friction coefficient
     pose: ShelfPose
 
@@ -152,9 +180,7 @@ class ShelfConfig(StrictModel):
     @classmethod
     def _width_in_range(cls, value: float) -> float:
         if not (math.isfinite(value) and SHELF_WIDTH_MIN_M <= value <= SHELF_WIDTH_MAX_M):
-            raise ValueError(
-                f"must be within {SHELF_WIDTH_MIN_M}-{SHELF_WIDTH_MAX_M} m (got {value} m)"
-            )
+            raise ValueError(f"must be within {SHELF_WIDTH_MIN_M}-{SHELF_WIDTH_MAX_M} m (got {value} m)")
         return value
 
 
@@ -175,7 +201,7 @@ class ObjectChoice(StrictModel):
 
     catalog: str | None = None  # key in cell_configs/catalog/objects.yaml
     random_box: RandomBox | None = None
-    tilt_deg: FloatRange | None = None  # overrides the section's tilt range for this object
+    tilt_deg: TiltRange | None = None  # overrides the section's tilt range for this object, deg
 
     @model_validator(mode="after")
     def _exactly_one(self) -> ObjectChoice:
@@ -188,11 +214,13 @@ class ShelfObjectsConfig(StrictModel):
     """The 2-4 objects standing or leaning inside the shelf at start."""
 
     objects: list[ObjectChoice]
-    tilt_deg: FloatRange = FloatRange(min=18.0, max=30.0)  # lean about the shelf's x axis, deg
+    tilt_deg: TiltRange = TiltRange(min=18.0, max=30.0)  # lean about the shelf's x axis, deg
     lean_towards: Literal["negative_y", "positive_y", "random"] = "negative_y"  # wall they lean on
     depth_offset_m: FloatRange = FloatRange(min=-0.01, max=0.01)  # object centre vs shelf mid-depth, m
     gap_m: Annotated[float, Field(ge=0.0, le=0.02)] = 0.002  # spacing when placed, before settling, m
-    min_free_slot_m: Annotated[float, Field(ge=0.0, le=0.3)] = 0.02  # slot left beside upright objects plus item, m
+    min_free_slot_m: Annotated[float, Field(ge=0.0, le=0.3)] = (
+        0.02  # slot left beside upright objects plus item, m
+    )
 
     @field_validator("objects")
     @classmethod
@@ -201,13 +229,6 @@ class ShelfObjectsConfig(StrictModel):
             raise ValueError(
                 f"a shelf holds {MIN_SHELF_OBJECTS}-{MAX_SHELF_OBJECTS} objects (got {len(value)})"
             )
-        return value
-
-    @field_validator("tilt_deg")
-    @classmethod
-    def _tilt_range(cls, value: FloatRange) -> FloatRange:
-        if value.min < 0 or value.max > 60:
-            raise ValueError(f"tilt must lie within 0-60 deg (got {value.min}-{value.max})")
         return value
 
 
@@ -282,9 +303,7 @@ class SkillFallback(StrictModel):
         return value
 
 
-# Tags of tagged unions; loading.py drops them from error paths (they name no field).
-UNION_TAGS = ("sim", "zenoh", "named_fallback", "skill_fallback")
-
+# The tags below appear in pydantic's error paths; loading.py drops them (they name no field).
 Fallback = Annotated[
     Annotated[FallbackName, Tag("named_fallback")] | Annotated[SkillFallback, Tag("skill_fallback")],
     Discriminator(lambda value: "named_fallback" if isinstance(value, str) else "skill_fallback"),
@@ -310,9 +329,7 @@ class SkillStep(StrictModel):
         return value
 
 
-def _check_bounds(
-    skill: str, bounds: dict[str, tuple[float, float]], *, require_all: bool
-) -> None:
+def _check_bounds(skill: str, bounds: dict[str, tuple[float, float]], *, require_all: bool) -> None:
     specs = {spec.name: spec for spec in PARAMETER_SPECS[skill]}
     unknown = sorted(set(bounds) - set(specs))
     if unknown:

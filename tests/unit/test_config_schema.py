@@ -675,9 +675,22 @@ def test_ordered_skill_subsets_load(
 ) -> None:
     data = copy.deepcopy(base_data)
     _skills_reordered(*order)(data)
-    # A fallback {skill: sweep} is fine even when sweep is not a step.
+    # A skill fallback must name a step of the cell; drop those the subset lacks.
+    kept = {step["skill"] for step in data["skills"]}
+    for step in data["skills"]:
+        step["fallbacks"] = [f for f in step["fallbacks"] if not isinstance(f, dict) or f["skill"] in kept]
     names = [step.skill for step in load_cell(write_cell(cell_dir, data)).config.skills]
     assert names == [("sweep", "push", "transport")[i] for i in order]
+
+
+def test_fallback_skill_must_be_a_step(cell_dir: Path, base_data: dict[str, Any]) -> None:
+    # Without a sweep step, a {skill: sweep} fallback has no bounds to reuse.
+    data = copy.deepcopy(base_data)
+    _skills_reordered(1, 2)(data)
+    problems = load_problems(write_cell(cell_dir, data))
+    assert problems == [
+        "skills[1].fallbacks[0].skill: 'sweep' is not a step of this cell (a fallback skill reuses its step's bounds)"
+    ]
 
 
 @pytest.mark.parametrize("count", [2, 4])

@@ -119,8 +119,12 @@ class SimCell:
         """The current scene as sampled (before settling)."""
         return self.env.scene
 
-    def reset(self, seed: int) -> ResetInfo:
+    def reset(self, seed: int, *, force_rebuild: bool = False) -> ResetInfo:
         """Moves to the scene of ``seed`` and settles it.
+
+        Args:
+            seed: The scene seed.
+            force_rebuild: Rebuild the MuJoCo model even if a pose-only reset would do.
 
         Raises:
             SceneError: The cell admits no scene for this seed.
@@ -128,7 +132,8 @@ class SimCell:
         """
         started = time.perf_counter()
         sample = sample_scene(self.cell, seed)
-        rebuilt = self.env.set_scene(sample)
+        rebuilt = self.env.set_scene(sample) or force_rebuild
+        self.env.hard_reset = rebuilt
         self.env.reset()
         self.env.hard_reset = False
         if rebuilt:
@@ -176,8 +181,7 @@ class SimCell:
         self._pinned_qvel = np.setdiff1d(np.arange(self.model.nv), object_qvel)
         self._object_geoms = {
             name: [
-                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom)
-                for geom in obj.contact_geoms
+                mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom) for geom in obj.contact_geoms
             ]
             for name, obj in self.env.objects.items()
         }
@@ -206,19 +210,24 @@ class SimCell:
         """Steps physics with the robot pinned until the objects rest (or the step cap)."""
         max_steps = self.cell.config.backend.settle_steps  # type: ignore[union-attr]
         pinned_qpos = self.data.qpos[self._pinned_qpos].copy()
-        quiet = 0
-        for step in range(1, max_steps + 1):
+        quiet = steps = 0
+        while steps < max_steps:
+            steps += 1
             mujoco.mj_step(self.model, self.data)
             self.data.qpos[self._pinned_qpos] = pinned_qpos
             self.data.qvel[self._pinned_qvel] = 0.0
             velocities = self.data.qvel[self._object_dofs].reshape(-1, 6)
             linear = np.linalg.norm(velocities[:, :3], axis=1).max()
             angular = np.linalg.norm(velocities[:, 3:], axis=1).max()
-            quiet = quiet + 1 if (linear < SETTLE_LINEAR_SPEED_M_S and angular < SETTLE_ANGULAR_SPEED_RAD_S) else 0
+            quiet = (
+                quiet + 1
+                if (linear < SETTLE_LINEAR_SPEED_M_S and angular < SETTLE_ANGULAR_SPEED_RAD_S)
+                else 0
+            )
             if quiet >= SETTLE_QUIET_STEPS:
                 break
         mujoco.mj_forward(self.model, self.data)
-        return step if max_steps else 0, quiet >= SETTLE_QUIET_STEPS
+        return steps, quiet >= SETTLE_QUIET_STEPS
 
     # -- reading the scene -------------------------------------------------------------
 
@@ -273,7 +282,8 @@ class SimCell:
         table_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "table_collision")
         shelf_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"{SHELF_BODY_NAME}_root")
         geoms = [table_geom] + [
-            g for g in range(self.model.ngeom)
+            g
+            for g in range(self.model.ngeom)
             if self.model.geom_bodyid[g] == shelf_body and self.model.geom_contype[g] != 0
         ]
         for geom in geoms:
@@ -327,8 +337,10 @@ class SimCell:
         for index, obj in enumerate(objects):
             key = (obj.name, count_per_object)
             if key not in self._particle_cache:
-                parts = specs[obj.name].parts if obj.name in specs else (
-                    SolidPart(shape="box", center_m=(0.0, 0.0, 0.0), size_m=obj.size_m),
+                parts = (
+                    specs[obj.name].parts
+                    if obj.name in specs
+                    else (SolidPart(shape="box", center_m=(0.0, 0.0, 0.0), size_m=obj.size_m),)
                 )
                 rng = np.random.default_rng([self.seed, 7, index])
                 self._particle_cache[key] = sample_particles(parts, count_per_object, rng)
@@ -350,6 +362,8 @@ class SimCell:
         if camera is None:
             raise KeyError(f"no camera {camera_name!r} in this cell")
         width, height = camera.resolution_px
+        # NB: freeing any other GL context (another cell's) un-binds ours; bind it first.
+        self.env.sim._render_context_offscreen.gl_ctx.make_current()
         image = self.env.sim.render(camera_name=camera_name, width=width, height=height)
         return np.ascontiguousarray(image[::-1])
 

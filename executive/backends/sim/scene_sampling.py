@@ -98,7 +98,15 @@ class SceneSample:
     def structure_key(self) -> tuple:
         """What the MuJoCo model depends on; equal keys mean a pose-only reset suffices."""
         return tuple(
-            (o.spec.name, o.spec.kind, o.spec.size_m, o.spec.parts, o.spec.density_kg_m3, o.spec.friction, o.spec.rgba)
+            (
+                o.spec.name,
+                o.spec.kind,
+                o.spec.size_m,
+                o.spec.parts,
+                o.spec.density_kg_m3,
+                o.spec.friction,
+                o.spec.rgba,
+            )
             for o in self.objects
         )
 
@@ -217,6 +225,19 @@ def _convex_distance(first: np.ndarray, second: np.ndarray) -> float:
     return min(_points_to_edges_distance(first, second), _points_to_edges_distance(second, first))
 
 
+def _clear_of(
+    placed: list[np.ndarray],
+    thickness_m: float,
+    height_m: float,
+    tilt_rad: float,
+    centre_y_m: float,
+    gap_m: float,
+) -> bool:
+    """Whether a cross-section at ``centre_y_m`` keeps ``gap_m`` from every placed one."""
+    polygon = _cross_section(thickness_m, height_m, tilt_rad, centre_y_m)
+    return all(_convex_distance(other, polygon) >= gap_m for other in placed)
+
+
 def _lean_row(
     specs: list[ObjectSpec], tilts_rad: list[float], width_m: float, gap_m: float
 ) -> list[float] | None:
@@ -229,14 +250,12 @@ def _lean_row(
         thickness, height = spec.size_m[1], spec.size_m[2]
         probe = _cross_section(thickness, height, tilt, 0.0)
         low = wall_y + gap_m - probe[:, 0].min()  # touching the wall (plus gap)
-        def clear(centre: float) -> bool:
-            polygon = _cross_section(thickness, height, tilt, centre)
-            return all(_convex_distance(other, polygon) >= gap_m for other in placed)
-        if not clear(low):
+        if not _clear_of(placed, thickness, height, tilt, low, gap_m):
             high = max(max(p[:, 0].max() for p in placed) + gap_m - probe[:, 0].min(), low)
             for _ in range(32):  # 2^-32 of the bracket: far below a micrometre
                 middle = (low + high) / 2
-                low, high = (low, middle) if clear(middle) else (middle, high)
+                clear = _clear_of(placed, thickness, height, tilt, middle, gap_m)
+                low, high = (low, middle) if clear else (middle, high)
             low = high
         polygon = _cross_section(thickness, height, tilt, low)
         if polygon[:, 0].max() > width_m / 2 - gap_m:
@@ -318,7 +337,9 @@ def sample_scene(cell: LoadedCell, seed: int) -> SceneSample:
         placed.append(
             PlacedObject(
                 spec=spec,
-                position_in_world_m=tuple(float(v) for v in shelf_origin + shelf_rotation @ position_in_shelf),
+                position_in_world_m=tuple(
+                    float(v) for v in shelf_origin + shelf_rotation @ position_in_shelf
+                ),
                 quaternion_wxyz_in_world=tuple(float(v) for v in matrix_to_quaternion(rotation)),
                 tilt_deg=math.degrees(tilt),
             )

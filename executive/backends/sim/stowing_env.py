@@ -70,7 +70,11 @@ def _composite(spec: ObjectSpec, *, joints: str | None) -> CompositeObject:
             geom_types.append("cylinder")
             geom_sizes.append([part.radius_m, part.length_m / 2])
             # MuJoCo cylinders run along their z axis: turn z onto the part's axis.
-            turn = {"x": rotation_about("y", math.pi / 2), "y": rotation_about("x", -math.pi / 2), "z": np.eye(3)}
+            turn = {
+                "x": rotation_about("y", math.pi / 2),
+                "y": rotation_about("x", -math.pi / 2),
+                "z": np.eye(3),
+            }
             geom_quats.append(list(matrix_to_quaternion(turn[part.axis])))
         geom_locations.append(list(part.center_m))
     return CompositeObject(
@@ -98,11 +102,25 @@ def _shelf_fixture(config: CellConfig) -> tuple[CompositeObject, np.ndarray, np.
     # Local frame: the shelf frame (front-centre of the board's top face).
     geoms = [
         ("board", [outer_depth, outer_width, board], [outer_depth / 2, 0.0, -board / 2]),
-        ("wall_neg_y", [outer_depth, wall, shelf.wall_height_m], [outer_depth / 2, -(shelf.width_m + wall) / 2, shelf.wall_height_m / 2]),
-        ("wall_pos_y", [outer_depth, wall, shelf.wall_height_m], [outer_depth / 2, (shelf.width_m + wall) / 2, shelf.wall_height_m / 2]),
+        (
+            "wall_neg_y",
+            [outer_depth, wall, shelf.wall_height_m],
+            [outer_depth / 2, -(shelf.width_m + wall) / 2, shelf.wall_height_m / 2],
+        ),
+        (
+            "wall_pos_y",
+            [outer_depth, wall, shelf.wall_height_m],
+            [outer_depth / 2, (shelf.width_m + wall) / 2, shelf.wall_height_m / 2],
+        ),
     ]
     if shelf.back_wall:
-        geoms.append(("back", [wall, shelf.width_m, shelf.wall_height_m], [shelf.depth_m + wall / 2, 0.0, shelf.wall_height_m / 2]))
+        geoms.append(
+            (
+                "back",
+                [wall, shelf.width_m, shelf.wall_height_m],
+                [shelf.depth_m + wall / 2, 0.0, shelf.wall_height_m / 2],
+            )
+        )
     low = np.min([np.array(c) - np.array(s) / 2 for _, s, c in geoms], axis=0)
     high = np.max([np.array(c) + np.array(s) / 2 for _, s, c in geoms], axis=0)
     box_center = (low + high) / 2
@@ -199,13 +217,35 @@ class StowingCellEnv(ManipulationEnv):
 
     @staticmethod
     def _add_camera(arena: TableArena, camera: CameraConfig) -> None:
-        quat = camera_quaternion_wxyz(np.array(camera.position_in_world_m), np.array(camera.look_at_in_world_m))
+        quat = camera_quaternion_wxyz(
+            np.array(camera.position_in_world_m), np.array(camera.look_at_in_world_m)
+        )
         arena.set_camera(
             camera_name=camera.name,
             pos=list(camera.position_in_world_m),
             quat=list(quat),
             camera_attribs={"fovy": f"{camera.fov_y_deg:.4f}"},
         )
+
+    def reset(self):
+        if self.hard_reset:
+            self._free_render_context()
+        return super().reset()
+
+    def _destroy_sim(self) -> None:
+        self._free_render_context()
+        super()._destroy_sim()
+
+    def _free_render_context(self) -> None:
+        # NB: on a hard reset robosuite drops the old sim and leaves its offscreen render
+        # context to the garbage collector, whose MjrContext.free() then runs in whatever
+        # GL context is current, i.e. the rebuilt model's, and deletes its framebuffers:
+        # every later frame comes back stale. Free it now, bound, while it still can be.
+        context = getattr(self.sim, "_render_context_offscreen", None) if self.sim is not None else None
+        if context is not None and getattr(context.gl_ctx, "_context", None):
+            context.gl_ctx.make_current()
+            context.con.free()
+            context.gl_ctx.free()
 
     def _setup_references(self) -> None:
         super()._setup_references()
@@ -271,7 +311,8 @@ def _resizable(old: SceneSample, new: SceneSample) -> bool:
         if (a.name, a.kind, a.friction, a.rgba) != (b.name, b.kind, b.friction, b.rgba):
             return False
         if a.parts != b.parts and not (
-            len(a.parts) == len(b.parts) == 1 and a.parts[0].shape == b.parts[0].shape == "box"
+            len(a.parts) == len(b.parts) == 1
+            and a.parts[0].shape == b.parts[0].shape == "box"
             and a.parts[0].center_m == b.parts[0].center_m == (0.0, 0.0, 0.0)
         ):
             return False
