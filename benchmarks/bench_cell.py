@@ -5,7 +5,7 @@ Usage: .venv/bin/python benchmarks/bench_cell.py [--cell cell_configs/shelf_035.
 Everything is measured in one run on the same model, so the ratios compare like with like
 on a shared, noisy machine:
   * control steps/s of the cell at its control rate (robosuite env.step with the OSC
-    controller, zero motion) against raw mujoco.mj_step on the same model, expressed in
+    controller holding the arm still) against raw mujoco.mj_step on the same model, expressed in
     control steps' worth of physics;
   * reset times: full model rebuild, in-place resize to a new seed (random boxes), a
     pose-only reset (catalog cell), and restoring a saved flat state; settling is included
@@ -20,7 +20,6 @@ import statistics
 import time
 
 import mujoco
-import numpy as np
 
 from executive.backends.sim.cell import SimCell
 from executive.config.loading import load_cell
@@ -49,14 +48,12 @@ def main() -> None:
     first_build_s = time.perf_counter() - started
     env = sim.env
     substeps = int(round(env.control_timestep / env.model_timestep))
-    action = np.zeros(env.action_dim)
     for _ in range(20):  # warm up (numba JIT of robosuite's controller)
-        env.step(action)
+        sim.hold(1)
 
     print(f"timing {args.steps} control steps ...", flush=True)
     started = time.perf_counter()
-    for _ in range(args.steps):
-        env.step(action)
+    sim.hold(args.steps)
     control_steps_per_s = args.steps / (time.perf_counter() - started)
 
     data = sim.data.__copy__()  # same model, same state, stepped without the controller

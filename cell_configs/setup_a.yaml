@@ -44,18 +44,18 @@ cameras:
     fov_y_deg: 50
 skills:
   - skill: sweep
-    bounds: {y_m: [-0.15, 0.15], h_m: [0.03, 0.08], d_m: [0.0, 0.15], theta_deg: [-30, 30]}
-    max_duration_s: 10
+    bounds: {y_m: [-0.17, 0.17], h_m: [0.03, 0.10], d_m: [0.0, 0.25], theta_deg: [-30, 30]}
+    max_duration_s: 12
     retry: 1
     fallbacks: [heuristic]
   - skill: push
     bounds: {x_m: [-0.05, 0.05], y_m: [-0.20, -0.10], d_m: [0.02, 0.12]}
-    max_duration_s: 7.5
+    max_duration_s: 10
     retry: 1
     fallbacks: [heuristic]
   - skill: transport
     bounds: {y_m: [-0.15, 0.15], h_m: [0.01, 0.06], d_m: [-0.05, 0.05], theta_deg: [-20, 20]}
-    max_duration_s: 17.5
+    max_duration_s: 25
     retry: 1
     fallbacks: [{skill: sweep}, replan, operator]
 success:

@@ -118,8 +118,13 @@ def command_run(args: argparse.Namespace) -> int:
     from executive.backends.sim.cell import SimulationError
     from executive.backends.sim.scene_sampling import SceneError
 
+    def show_step(entry: dict[str, Any]) -> None:
+        params = ", ".join(f"{k}={v:g}" for k, v in entry["params"].items())
+        reason = f" ({entry['reason']})" if entry["reason"] else ""
+        print(f"  {entry['skill']:<9} {entry['status']:<9} {params}  {entry['robot_time_s']:.1f} s{reason}")
+
     try:
-        reports = run_trials(cell, seeds, on_report=show)
+        reports = run_trials(cell, seeds, heuristic=args.heuristic, on_report=show, on_step=show_step)
     except UnsupportedCellError as error:
         print(f"error: {cell.path}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -140,6 +145,122 @@ def command_run(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS if all(report["success"] for report in reports) else EXIT_TASK_FAILED
 
 
+def _pose_rows(scene) -> list[dict[str, Any]]:
+    return [
+        {
+            "name": obj.name,
+            "position_m": [round(v, 4) for v in obj.position_in_world_m],
+            "quaternion_wxyz": [round(v, 4) for v in obj.quaternion_wxyz_in_world],
+            "tilt_deg": round(obj.tilt_deg(), 2),
+        }
+        for obj in scene.objects
+    ]
+
+
+def command_skill(args: argparse.Namespace) -> int:
+    from executive.run_report import write_json_atomically
+    from executive.runner import UnsupportedCellError, check_supported
+    from skills.parameter_spaces import ParameterError
+
+    try:
+        cell = load_cell(args.cell)
+        check_supported(cell)
+    except ConfigError as error:
+        _print_problems(error)
+        return EXIT_BAD_INPUT
+    except UnsupportedCellError as error:
+        print(f"error: {cell.path}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    steps = {step.skill for step in cell.config.skills}
+    after = [name.strip() for name in args.after.split(",") if name.strip()]
+    for name in [*after, args.skill]:
+        if name not in steps:
+            print(
+                f"error: {cell.path}: skill {name!r} is not a step of this cell ({sorted(steps)})",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
+
+    from executive.backends.sim.cell import SimCell
+    from executive.backends.sim.robot import SimRobot
+    from executive.skill_runner import CellSkills
+    from skills.execution import ExecutionState
+
+    seed = cell.config.seed if args.seed is None else args.seed
+    sim = SimCell(cell, seed)
+    try:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        try:
+            parameters = skills.space(args.skill).parse(args.params) if args.params else None
+        except ParameterError as error:
+            print(f"error: --params: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        for name in after:
+            outcome = skills.execute(name, skills.heuristic(name))
+            print(f"before: {name} {outcome.state.value} {outcome.checks}")
+            if outcome.state is not ExecutionState.SUCCEEDED:
+                print(f"error: --after {name} failed: {outcome.reason}", file=sys.stderr)
+                return EXIT_TASK_FAILED
+        if parameters is None:
+            parameters = skills.heuristic(args.skill)
+        outcome = skills.execute(args.skill, parameters)
+    finally:
+        sim.close()
+    print(
+        f"{args.skill} on {cell.config.cell_id} seed {seed}: "
+        + ", ".join(f"{k}={v:.4f}" for k, v in outcome.parameters.items())
+    )
+    print("key poses (grip site, world frame):")
+    reached = {label for label, _ in outcome.reached}
+    for pose in outcome.key_poses:
+        position = ", ".join(f"{v:+.3f}" for v in pose.position_in_world_m)
+        print(
+            f"  {pose.label:<10} ({position})  gripper {pose.gripper.value:<5} {'reached' if pose.label in reached else 'not reached'}"
+        )
+    print(
+        f"result: {outcome.state.value}"
+        + (f" ({outcome.reason})" if outcome.reason else "")
+        + f", {outcome.robot_time_s:.1f} s of robot time, {outcome.wall_time_s:.1f} s wall"
+    )
+    print(f"checks: {outcome.checks}")
+    print("objects before -> after (position m, tilt deg):")
+    for before, after_obj in zip(outcome.before.objects, outcome.after.objects):
+        b = ", ".join(f"{v:+.3f}" for v in before.position_in_world_m)
+        a = ", ".join(f"{v:+.3f}" for v in after_obj.position_in_world_m)
+        print(f"  {before.name:<8} ({b}) {before.tilt_deg():5.1f} -> ({a}) {after_obj.tilt_deg():5.1f}")
+    if args.report:
+        write_json_atomically(
+            args.report,
+            {
+                "cell": cell.config.cell_id,
+                "seed": seed,
+                "skill": args.skill,
+                "after": after,
+                "params": outcome.parameters,
+                "key_poses": [
+                    {
+                        "label": pose.label,
+                        "position_in_world_m": list(pose.position_in_world_m),
+                        "quaternion_wxyz_in_world": list(pose.quaternion_wxyz_in_world),
+                        "gripper": pose.gripper.value,
+                    }
+                    for pose in outcome.key_poses
+                ],
+                "result": {
+                    "status": outcome.state.value,
+                    "reason": outcome.reason,
+                    "robot_time_s": outcome.robot_time_s,
+                    "reached": outcome.reached,
+                },
+                "checks": outcome.checks,
+                "objects_before": _pose_rows(outcome.before),
+                "objects_after": _pose_rows(outcome.after),
+            },
+        )
+        print(f"report written to {args.report}")
+    return EXIT_SUCCESS if outcome.state is ExecutionState.SUCCEEDED else EXIT_TASK_FAILED
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="executive", description="Behavior-tree task executive for robotic shelf stowing."
@@ -157,7 +278,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--trials", type=_positive_int, help="run seeds SEED..SEED+N-1 and report the success rate"
     )
     run.add_argument("--report", type=Path, help="write the run report as JSON")
+    run.add_argument("--heuristic", action="store_true", help="run the skills with heuristic parameters")
     run.set_defaults(handler=command_run)
+
+    skill = commands.add_parser("skill", help="run one primitive and show its key poses and effect")
+    skill.add_argument("cell", type=Path, metavar="CELL.yaml")
+    skill.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    chosen = skill.add_mutually_exclusive_group(required=True)
+    chosen.add_argument("--params", help="physical parameters, e.g. x_m=0,y_m=-0.15,d_m=0.08")
+    chosen.add_argument("--heuristic", action="store_true", help="heuristic parameters")
+    skill.add_argument(
+        "--after", default="", help="skills to run first with heuristic parameters, e.g. sweep,push"
+    )
+    skill.add_argument("--seed", type=_non_negative_int, help="scene seed (default: the cell's seed)")
+    skill.add_argument("--report", type=Path, help="write key poses, result and object poses as JSON")
+    skill.set_defaults(handler=command_skill)
     return parser
 
 

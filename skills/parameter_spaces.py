@@ -16,6 +16,7 @@ unit (``_m`` metres, ``_deg`` degrees). Frames are those of the paper's paramete
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 SKILL_NAMES: tuple[str, ...] = ("sweep", "push", "transport")
@@ -63,3 +64,100 @@ PARAMETER_SPECS: dict[str, tuple[ParameterSpec, ...]] = {
 def parameter_names(skill: str) -> tuple[str, ...]:
     """Returns the ordered parameter names of ``skill``."""
     return tuple(spec.name for spec in PARAMETER_SPECS[skill])
+
+
+class ParameterError(ValueError):
+    """Skill parameters that cannot be used (unknown name, missing, NaN, out of bounds)."""
+
+
+@dataclass(frozen=True)
+class ParameterSpace:
+    """A skill's parameters within one cell's bounds.
+
+    Attributes:
+        skill: ``sweep``, ``push`` or ``transport``.
+        bounds: Parameter name -> (min, max) in the name's unit, in canonical order.
+    """
+
+    skill: str
+    bounds: tuple[tuple[str, float, float], ...]
+
+    @classmethod
+    def from_bounds(cls, skill: str, bounds: dict[str, tuple[float, float]]) -> ParameterSpace:
+        """The space of ``skill`` with the cell's bounds (checked by the cell schema)."""
+        return cls(
+            skill=skill, bounds=tuple((name, *map(float, bounds[name])) for name in parameter_names(skill))
+        )
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names in canonical order."""
+        return tuple(name for name, _, _ in self.bounds)
+
+    def low_high(self, dtype=None):
+        """(low, high) tensors of shape (P,)."""
+        import torch
+
+        dtype = dtype or torch.float64
+        return (
+            torch.tensor([low for _, low, _ in self.bounds], dtype=dtype),
+            torch.tensor([high for _, _, high in self.bounds], dtype=dtype),
+        )
+
+    def to_physical(self, normalised):
+        """Maps normalised parameters (..., P) in [-1, 1] onto the bounds (differentiable)."""
+        low, high = self.low_high(normalised.dtype)
+        return low + (normalised.clamp(-1.0, 1.0) + 1.0) * 0.5 * (high - low)
+
+    def to_normalised(self, physical):
+        """Inverse of :meth:`to_physical` for parameters (..., P) within bounds."""
+        low, high = self.low_high(physical.dtype)
+        span = (high - low).clamp_min(1e-12)
+        return (physical - low) / span * 2.0 - 1.0
+
+    def validate(self, values: dict[str, float]) -> dict[str, float]:
+        """Checks a complete set of physical parameters; returns them in canonical order.
+
+        Raises:
+            ParameterError: One line naming the first problem.
+        """
+        unknown = sorted(set(values) - set(self.names))
+        if unknown:
+            raise ParameterError(f"{self.skill}: unknown parameter(s) {unknown}; expected {list(self.names)}")
+        missing = [name for name in self.names if name not in values]
+        if missing:
+            raise ParameterError(f"{self.skill}: missing parameter(s) {missing}; expected {list(self.names)}")
+        checked = {}
+        for name, low, high in self.bounds:
+            value = values[name]
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or math.isnan(value)
+                or math.isinf(value)
+            ):
+                raise ParameterError(f"{self.skill}: {name} must be a finite number (got {value!r})")
+            if not low <= value <= high:
+                raise ParameterError(
+                    f"{self.skill}: {name}={value:g} outside the cell's bounds [{low:g}, {high:g}]"
+                )
+            checked[name] = float(value)
+        return checked
+
+    def parse(self, text: str) -> dict[str, float]:
+        """Parses ``name=value,name=value`` (the CLI's ``--params``) and validates it."""
+        values: dict[str, float] = {}
+        for item in (part.strip() for part in text.split(",")):
+            if not item:
+                continue
+            name, separator, raw = item.partition("=")
+            name = name.strip()
+            if not separator:
+                raise ParameterError(f"{self.skill}: expected name=value, got {item!r}")
+            if name in values:
+                raise ParameterError(f"{self.skill}: {name} given twice")
+            try:
+                values[name] = float(raw)
+            except ValueError:
+                raise ParameterError(f"{self.skill}: {name} must be a number (got {raw.strip()!r})") from None
+        return self.validate(values)

@@ -36,6 +36,7 @@ def test_in_place_resize_matches_a_rebuilt_model(main_cell):
             "geom_size",
             "geom_rbound",
             "geom_aabb",
+            "bvh_aabb",  # regression: a stale one dropped contacts with a grown box
             "body_mass",
             "body_inertia",
             "body_subtreemass",

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample, sample_scene
 from executive.backends.sim.stowing_env import SHELF_BODY_NAME, CellLayout, StowingCellEnv
@@ -22,9 +23,11 @@ from executive.config.loading import LoadedCell
 from models.particles import SolidPart, sample_particles
 from skills.scene import GripperState, ObjectState, SceneState, ShelfGeometry, matrix_to_quaternion
 
-SETTLE_LINEAR_SPEED_M_S = 0.002  # objects count as settled below this speed...
-SETTLE_ANGULAR_SPEED_RAD_S = 0.02  # ...and this angular speed...
-SETTLE_QUIET_STEPS = 25  # ...for this many consecutive physics steps
+SETTLE_WINDOW_STEPS = 50  # objects count as settled when, over this many physics steps,...
+SETTLE_MAX_SHIFT_M = 0.0005  # ...no object moved further than this...
+SETTLE_MAX_TURN_RAD = 0.005  # ...or turned further than this (a resting cylinder on a box
+# chatters by a fraction of a degree forever with single-point contacts; a window of
+# displacement accepts that, a velocity threshold never does)
 PENETRATION_TOLERANCE_M = 0.001  # deeper contacts at start count as interpenetration
 
 
@@ -39,7 +42,7 @@ class ResetInfo:
     Attributes:
         seed: The scene's seed.
         rebuilt: Whether the MuJoCo model was rebuilt (object sizes changed).
-        settle_steps: Physics steps until the objects came to rest.
+        settle_steps: Physics steps until the objects came to rest (multiples of the window).
         settled: Whether they came to rest within the cell's ``settle_steps``.
         duration_s: Wall time of the whole reset.
     """
@@ -165,9 +168,9 @@ class SimCell:
         self.model: mujoco.MjModel = self.env.sim.model._model
         self.data: mujoco.MjData = self.env.sim.data._data
         if self.cell.config.backend.multiccd:  # type: ignore[union-attr]
-            # NB: with single-point convex contacts a cylinder resting on a box chatters
-            # forever (the lint roller rocked +-0.2 deg and never settled); multi-CCD
-            # gives it a stable contact patch. Box-box pairs use their own collider.
+            # NB: multi-point CCD lets cylinders rest without chatter, but it also makes the
+            # Robotiq85's overlapping linkage meshes push apart hard enough that the fingers
+            # stop closing at a 62 mm gap (15 mm without it). Off by default.
             self.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_MULTICCD
         self._particle_cache.clear()
         object_qpos, object_qvel = [], []
@@ -210,24 +213,23 @@ class SimCell:
         """Steps physics with the robot pinned until the objects rest (or the step cap)."""
         max_steps = self.cell.config.backend.settle_steps  # type: ignore[union-attr]
         pinned_qpos = self.data.qpos[self._pinned_qpos].copy()
-        quiet = steps = 0
-        while steps < max_steps:
-            steps += 1
-            mujoco.mj_step(self.model, self.data)
-            self.data.qpos[self._pinned_qpos] = pinned_qpos
-            self.data.qvel[self._pinned_qvel] = 0.0
-            velocities = self.data.qvel[self._object_dofs].reshape(-1, 6)
-            linear = np.linalg.norm(velocities[:, :3], axis=1).max()
-            angular = np.linalg.norm(velocities[:, 3:], axis=1).max()
-            quiet = (
-                quiet + 1
-                if (linear < SETTLE_LINEAR_SPEED_M_S and angular < SETTLE_ANGULAR_SPEED_RAD_S)
-                else 0
-            )
-            if quiet >= SETTLE_QUIET_STEPS:
-                break
+        bodies = list(self.env.object_body_ids.values())
+        steps, settled = 0, False
+        while steps < max_steps and not settled:
+            window_start_positions = self.data.xpos[bodies].copy()
+            window_start_quats = self.data.xquat[bodies].copy()
+            for _ in range(min(SETTLE_WINDOW_STEPS, max_steps - steps)):
+                mujoco.mj_step(self.model, self.data)
+                self.data.qpos[self._pinned_qpos] = pinned_qpos
+                self.data.qvel[self._pinned_qvel] = 0.0
+                steps += 1
+            mujoco.mj_kinematics(self.model, self.data)
+            shift = np.linalg.norm(self.data.xpos[bodies] - window_start_positions, axis=1).max()
+            dots = np.abs(np.sum(self.data.xquat[bodies] * window_start_quats, axis=1)).clip(max=1.0)
+            turn = (2 * np.arccos(dots)).max()
+            settled = shift < SETTLE_MAX_SHIFT_M and turn < SETTLE_MAX_TURN_RAD
         mujoco.mj_forward(self.model, self.data)
-        return steps, quiet >= SETTLE_QUIET_STEPS
+        return steps, settled
 
     # -- reading the scene -------------------------------------------------------------
 
@@ -370,7 +372,10 @@ class SimCell:
     # -- stepping ----------------------------------------------------------------------
 
     def hold(self, control_steps: int) -> None:
-        """Runs the arm's controller for ``control_steps`` with zero motion (holds still)."""
-        action = np.zeros(self.env.action_dim)
+        """Runs the arm's controller for ``control_steps`` holding the current grip pose."""
+        gripper = self.gripper_state()
+        w, x, y, z = gripper.quaternion_wxyz_in_world
+        rotation_vector = Rotation.from_quat([x, y, z, w]).as_rotvec()
+        action = np.concatenate([gripper.position_in_world_m, rotation_vector, [-1.0]])
         for _ in range(control_steps):
             self.env.step(action)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from robosuite.controllers import load_composite_controller_config
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
 from robosuite.models.objects import CompositeObject
@@ -41,6 +42,25 @@ class CellLayout:
     """
 
     config: CellConfig
+
+
+def arm_controller_config(config: CellConfig) -> dict:
+    """robosuite's Kinova3 OSC_POSE controller, taking absolute world-frame targets.
+
+    Actions are ``[x, y, z, rotation vector (3), gripper]`` in the world frame; the skill
+    executor moves the target smoothly, so no robosuite interpolator is used. ``kp`` comes
+    from the cell (a higher stiffness keeps a held item from sagging onto the shelf board).
+    """
+    controller = load_composite_controller_config(robot=ROBOT_NAME)
+    arm = controller["body_parts"]["right"]
+    arm["input_type"] = "absolute"
+    arm["input_ref_frame"] = "world"
+    arm["kp"] = config.backend.osc_kp if config.backend.kind == "sim" else arm["kp"]
+    arm["output_max"] = [10.0] * 3 + [10.0] * 3  # absolute targets: no per-step clipping
+    arm["output_min"] = [-10.0] * 3 + [-10.0] * 3
+    arm["input_max"] = 10.0
+    arm["input_min"] = -10.0
+    return controller
 
 
 def camera_quaternion_wxyz(position_m: np.ndarray, look_at_m: np.ndarray) -> np.ndarray:
@@ -167,6 +187,7 @@ class StowingCellEnv(ManipulationEnv):
         super().__init__(
             robots=ROBOT_NAME,
             gripper_types=GRIPPER_NAME,
+            controller_configs=arm_controller_config(config),
             initialization_noise=None,
             use_camera_obs=False,
             has_renderer=False,
@@ -296,6 +317,12 @@ class StowingCellEnv(ManipulationEnv):
             model.geom_rbound[geom] = np.linalg.norm(half)
             model.geom_aabb[geom] = np.concatenate([np.zeros(3), half])
             model.geom_rgba[geom] = spec.rgba if model.geom_contype[geom] == 0 else model.geom_rgba[geom]
+        # NB: the mid-phase collision filter uses each body's bounding-volume hierarchy; a
+        # stale one silently drops contacts with the grown part of a box (a push then passes
+        # through the item). Both geoms of a box body are the same centred box.
+        first, count = model.body_bvhadr[body], model.body_bvhnum[body]
+        if first >= 0:
+            model.bvh_aabb[first : first + count] = np.concatenate([np.zeros(3), half])
         mass = spec.density_kg_m3 * float(np.prod(spec.size_m))
         x, y, z = spec.size_m
         model.body_mass[body] = mass

@@ -1,0 +1,221 @@
+"""Executing one primitive on a :class:`~skills.robot.Robot`, without ever blocking.
+
+Lifecycle: ``SkillExecution(...)``, then ``start()`` once (perceives, builds the first goal,
+sends it), then ``tick()`` once per behavior-tree tick until it returns a terminal state;
+``cancel()`` at any time cancels the robot's goal. Each tick polls the robot once.
+
+Phases: a joint-space posture reset (redundant OSC drifts between primitives; the next one
+then starts elbow-flipped), then the primitive's key poses. Transport runs its key poses in
+two goals: after the grasp it checks the fingers really hold the item, measures how the item
+hangs in the hand, and regenerates the rest with the same key-pose function. While it holds
+the item it watches the finger gap: fingers that close past the item's thickness mean the
+item slipped out, and the skill stops and says so. The whole skill must finish within its
+``timeout_s`` (the paper's T_skl).
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skills.context import SkillContext
+from skills.parameter_spaces import ParameterSpace
+from skills.primitive import Primitive
+from skills.robot import GoalState, KeyPose, MotionGoal, PostureGoal, Robot
+from skills.scene import SceneState
+
+SLIP_MARGIN_M = 0.006  # fingers closing this far past the item's thickness: it slipped out
+POSTURE_TIMEOUT_S = 4.0
+
+
+class ExecutionState(enum.Enum):
+    """Where an execution stands."""
+
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELED = "canceled"
+
+
+@dataclass
+class ExecutionRecord:
+    """What an execution did (filled as it runs).
+
+    Attributes:
+        key_poses: The key poses sent, in order (transport's phase 2 as regenerated).
+        reached: (label, robot time since start) of every key pose reached.
+        reason: Why it failed or was canceled.
+        duration_s: Robot time from start to end.
+        hang_length_m: Transport only: the hang length measured after the grasp.
+    """
+
+    key_poses: list[KeyPose] = field(default_factory=list)
+    reached: list[tuple[str, float]] = field(default_factory=list)
+    reason: str | None = None
+    duration_s: float = 0.0
+    hang_length_m: float | None = None
+
+
+class SkillExecution:
+    """One primitive with fixed parameters, run tick by tick.
+
+    Args:
+        robot: The arm.
+        primitive: The primitive to run.
+        space: Its parameter space in this cell.
+        parameters: Physical parameters (validated here).
+        perceive: Returns the current scene (ground truth in sim, vision later).
+        context_of: Turns a scene into the primitive's context.
+        timeout_s: T_skl, the time allowed for the whole primitive (robot time).
+        reset_posture: Start with a joint-space posture reset.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        primitive: Primitive,
+        space: ParameterSpace,
+        parameters: dict[str, float],
+        *,
+        perceive: Callable[[], SceneState],
+        context_of: Callable[[SceneState], SkillContext],
+        timeout_s: float,
+        reset_posture: bool = True,
+    ):
+        self.robot = robot
+        self.primitive = primitive
+        self.space = space
+        self.parameters = space.validate(parameters)
+        self.perceive = perceive
+        self.context_of = context_of
+        self.timeout_s = timeout_s
+        self.reset_posture = reset_posture
+        self.record = ExecutionRecord()
+        self.state = ExecutionState.RUNNING
+        self._phase = ""
+        self._started_s = 0.0
+        self._holding = False
+
+    # -- lifecycle ---------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Perceives and sends the first goal. Call once, before ``tick``."""
+        self._started_s = self.robot.state().time_s
+        self.context = self.context_of(self.perceive())
+        if self.reset_posture:
+            self._send("posture", PostureGoal(self.robot.home_posture_rad, timeout_s=POSTURE_TIMEOUT_S))
+        else:
+            self._send_key_poses()
+
+    def tick(self) -> ExecutionState:
+        """Polls the robot once and moves the execution on; never blocks for long."""
+        if self.state is not ExecutionState.RUNNING:
+            return self.state
+        status = self.robot.poll()
+        now_s = self.robot.state().time_s
+        if status.state is GoalState.RUNNING:
+            if self._holding and self._slipped(status.key_pose_index):
+                self.robot.cancel()
+                label = self._current_labels[status.key_pose_index]
+                return self._finish(
+                    ExecutionState.FAILED, f"the item slipped out of the grasp at key pose '{label}'"
+                )
+            if now_s - self._started_s > self.timeout_s:
+                self.robot.cancel()
+                return self._finish(ExecutionState.FAILED, f"exceeded T_skl = {self.timeout_s:g} s")
+            return self.state
+        self.record.reached.extend((label, self._offset_s + t) for label, t in status.reached)
+        if status.state is GoalState.CANCELED:
+            return self._finish(ExecutionState.CANCELED, status.reason or "canceled")
+        if status.state is GoalState.FAILED:
+            return self._finish(ExecutionState.FAILED, f"{self._phase}: {status.reason}")
+        return self._next_phase()
+
+    def cancel(self) -> None:
+        """Cancels the robot's goal; the execution ends CANCELED."""
+        if self.state is ExecutionState.RUNNING:
+            self.robot.cancel()
+            self._finish(ExecutionState.CANCELED, "canceled")
+
+    # -- internals ---------------------------------------------------------------------
+
+    def _remaining_s(self) -> float:
+        return max(0.1, self.timeout_s - (self.robot.state().time_s - self._started_s))
+
+    def _send(self, phase: str, goal: MotionGoal | PostureGoal) -> None:
+        self._phase = phase
+        self._offset_s = self.robot.state().time_s - self._started_s
+        if isinstance(goal, MotionGoal):
+            self.record.key_poses.extend(goal.key_poses)
+            self._current_labels = [pose.label for pose in goal.key_poses]
+        self.robot.send_goal(goal)
+
+    def _send_key_poses(self) -> None:
+        split = getattr(self.primitive, "phase_2_first_pose", None)
+        goal = self.primitive.motion_goal(
+            self.context, self.parameters, self.space.names, timeout_s=self._remaining_s(), stop=split
+        )
+        self._send("grasp" if split else "key poses", goal)
+
+    def _next_phase(self) -> ExecutionState:
+        split = getattr(self.primitive, "phase_2_first_pose", None)
+        if self._phase == "posture":
+            self._send_key_poses()
+            return self.state
+        if self._phase == "grasp" and split is not None:
+            return self._start_phase_2(split)
+        self._holding = False
+        return self._finish(ExecutionState.SUCCEEDED, None)
+
+    def _start_phase_2(self, split: int) -> ExecutionState:
+        thickness_m = float(self.context.item_size_m[2])
+        gap_m = self.robot.state().fingerpad_distance_m
+        if gap_m < thickness_m - SLIP_MARGIN_M:
+            return self._finish(
+                ExecutionState.FAILED,
+                f"grasp missed: the fingers closed to {gap_m * 1000:.0f} mm on a {thickness_m * 1000:.0f} mm item",
+            )
+        hang_m = self._measure_hang()
+        self.record.hang_length_m = hang_m
+        context = self.context.with_hang_length(hang_m)
+        goal = self.primitive.motion_goal(
+            context, self.parameters, self.space.names, timeout_s=self._remaining_s(), first=split
+        )
+        self._holding = True
+        self._release_index = next(i for i, pose in enumerate(goal.key_poses) if pose.label == "release")
+        self._send("transport", goal)
+        return self.state
+
+    def _measure_hang(self) -> float:
+        """Distance along the item's long axis from the grip site to its far end."""
+        scene = self.perceive()
+        item = next(obj for obj in scene.objects if obj.role == "item")
+        grip = np.array(self.robot.state().position_in_world_m)
+        axis = item.rotation_in_world()[:, 1]
+        centre = np.array(item.position_in_world_m)
+        ends = [centre + axis * item.size_m[1] / 2, centre - axis * item.size_m[1] / 2]
+        far_end = max(ends, key=lambda end: float(np.linalg.norm(end - grip)))
+        return float(abs(np.dot(far_end - grip, axis)))
+
+    def _slipped(self, key_pose_index: int) -> bool:
+        if key_pose_index >= self._release_index:
+            return False
+        thickness_m = float(self.context.item_size_m[2])
+        return self.robot.state().fingerpad_distance_m < thickness_m - SLIP_MARGIN_M
+
+    def _finish(self, state: ExecutionState, reason: str | None) -> ExecutionState:
+        self.state = state
+        self.record.reason = reason
+        self.record.duration_s = self.robot.state().time_s - self._started_s
+        self._holding = False
+        return state
+
+    def run_to_end(self) -> ExecutionState:
+        """Starts and ticks until the end (blocking; for scripts, tests and the CLI)."""
+        self.start()
+        while self.tick() is ExecutionState.RUNNING:
+            pass
+        return self.state

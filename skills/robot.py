@@ -1,0 +1,166 @@
+"""The small robot interface skills execute against: goal, poll, cancel, state, stop.
+
+Nothing here blocks. A behavior-tree leaf sends a goal once, then polls it once per tick; the
+simulator advances a bounded number of control steps per poll, a real arm reports the
+progress of a motion it runs by itself. One goal at a time.
+
+Lifecycle of a goal: ``send_goal`` -> ``poll`` returns RUNNING ... until SUCCEEDED, FAILED
+(with a reason) or CANCELED (after ``cancel``). ``stop`` halts the arm at once and leaves it
+holding still; ``state`` reads the arm at any time.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Protocol
+
+
+class GripperCommand(enum.Enum):
+    """What the gripper does while a key pose is approached."""
+
+    OPEN = "open"
+    CLOSE = "close"
+
+
+@dataclass(frozen=True)
+class KeyPose:
+    """A pose the end effector must pass through, with its gripper command.
+
+    Attributes:
+        label: What the pose is for (``approach``, ``sweep``, ``grasp`` ...).
+        position_in_world_m: Grip-site target, shape (3,).
+        quaternion_wxyz_in_world: Grip-site orientation target, shape (4,).
+        gripper: Gripper command held from this key pose on.
+        max_speed_m_s: Speed of the moving target towards this pose.
+        tolerance_m: Position error under which the pose counts as reached.
+        tolerance_rad: Orientation error under which the pose counts as reached.
+        timeout_s: Time allowed for this pose before ``required`` decides.
+        required: Fail the goal if not reached in time; otherwise move on (a push into
+            an object may legitimately stop short).
+        gain: Scales the position error fed to the controller beyond the target (a gain
+            above 1 presses on, e.g. to overcome friction at the end of a push).
+        wait_for_gripper: Wait until the fingers stop moving before counting it reached.
+        must_rest: Also require the grip site to be nearly at rest (precise poses); via
+            points only need to be within tolerance.
+    """
+
+    label: str
+    position_in_world_m: tuple[float, float, float]
+    quaternion_wxyz_in_world: tuple[float, float, float, float]
+    gripper: GripperCommand
+    max_speed_m_s: float = 0.15
+    tolerance_m: float = 0.01
+    tolerance_rad: float = 0.05
+    timeout_s: float = 3.0
+    required: bool = True
+    gain: float = 1.0
+    wait_for_gripper: bool = False
+    must_rest: bool = True
+
+
+@dataclass(frozen=True)
+class MotionGoal:
+    """Move the end effector through key poses, within ``timeout_s`` in all."""
+
+    key_poses: tuple[KeyPose, ...]
+    timeout_s: float
+
+
+@dataclass(frozen=True)
+class PostureGoal:
+    """Move the arm's joints to a posture (joint-space; undoes the drift of redundant OSC).
+
+    Attributes:
+        joint_positions_rad: Target of each arm joint, shape (n_joints,).
+        timeout_s: Time allowed.
+        tolerance_rad: Largest joint error that counts as reached.
+    """
+
+    joint_positions_rad: tuple[float, ...]
+    timeout_s: float = 4.0
+    tolerance_rad: float = 0.03
+
+
+class GoalState(enum.Enum):
+    """Where a goal stands."""
+
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELED = "canceled"
+
+
+@dataclass(frozen=True)
+class GoalStatus:
+    """Progress of the current goal.
+
+    Attributes:
+        goal_id: The id ``send_goal`` returned.
+        state: RUNNING until it ends.
+        key_pose_index: Index of the key pose being approached (0 for posture goals).
+        elapsed_s: Robot time since the goal started.
+        reason: Why it failed or was canceled; None otherwise.
+        reached: Labels of key poses reached so far, with the robot time each was reached.
+    """
+
+    goal_id: str
+    state: GoalState
+    key_pose_index: int
+    elapsed_s: float
+    reason: str | None = None
+    reached: tuple[tuple[str, float], ...] = field(default_factory=tuple)
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """What the arm reports about itself.
+
+    Attributes:
+        position_in_world_m: Grip-site position, shape (3,).
+        quaternion_wxyz_in_world: Grip-site orientation, shape (4,).
+        fingerpad_distance_m: Distance between the finger pads' centres.
+        joint_positions_rad: Arm joint positions.
+        time_s: Robot clock.
+        fault: A fault that stops all motion (collision, limit), or None.
+    """
+
+    position_in_world_m: tuple[float, float, float]
+    quaternion_wxyz_in_world: tuple[float, float, float, float]
+    fingerpad_distance_m: float
+    joint_positions_rad: tuple[float, ...]
+    time_s: float
+    fault: str | None = None
+
+
+class Robot(Protocol):
+    """The arm, as skills see it (the simulator and a zenoh-connected Gen3 implement it)."""
+
+    def send_goal(self, goal: MotionGoal | PostureGoal) -> str:
+        """Starts ``goal`` and returns its id. Raises RuntimeError if one is running."""
+        ...
+
+    def poll(self) -> GoalStatus:
+        """Progress of the current goal; never blocks for long."""
+        ...
+
+    def cancel(self) -> None:
+        """Ends the current goal as CANCELED, leaving the arm holding still."""
+        ...
+
+    def state(self) -> RobotState:
+        """The arm's current state."""
+        ...
+
+    def stop(self) -> None:
+        """Stops all motion at once (cancels any goal)."""
+        ...
+
+    def clear_fault(self) -> None:
+        """Acknowledges a fault so goals can be sent again (Kortex: ClearFaults)."""
+        ...
+
+    @property
+    def home_posture_rad(self) -> tuple[float, ...]:
+        """The arm's home joint posture, where primitives start."""
+        ...
