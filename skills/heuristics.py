@@ -14,7 +14,7 @@ from skills.parameter_spaces import ParameterSpace
 SWEEP_HEIGHT_M = 0.05  # grip site above the board: low on the objects' feet
 SWEEP_START_CLEARANCE_M = 0.04  # start this far into the free space from the objects
 SWEEP_TILT_DEG = 0.0  # vertical: tipped either way, the wrist hit the free wall or the palm the objects
-SWEEP_OVERTRAVEL_M = 0.01  # push the feet slightly past the upright stack's edge
+SWEEP_OVERTRAVEL_M = -0.02  # stop short of the upright stack: further tips the last object past upright
 PUSH_START_GAP_M = 0.02  # start this far behind the item's end face
 PUSH_TARGET_OVERHANG_M = REQUIRED_OVERHANG_M + 0.025  # aim past the minimum the grasp needs
 TRANSPORT_RELEASE_HEIGHT_M = 0.015

@@ -7,7 +7,7 @@ about the shelf's depth axis (positive tips the fingers towards that wall).
 
 The gripper enters from above in the free space beside the objects (fingers closed and
 lined up along the shelf's depth, the gripper's narrow side across the slot), tilts in free
-space above the shelf, descends, slides, and lifts out.
+space above the shelf, descends, slides, lifts out and retreats in front of the shelf.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from skills.robot import GripperCommand
 from skills.rotations import quaternion_about_axis, quaternion_multiply
 
 CLEARANCE_ABOVE_OBJECTS_M = 0.07  # grip site above the tallest object when entering/leaving
+RETREAT_M = 0.15  # ends in front of the shelf, so the posture reset that follows is short
 
 
 class Sweep(Primitive):
@@ -46,6 +47,7 @@ class Sweep(Primitive):
             must_rest=False,
         ),
         via("lift", GripperCommand.CLOSE, max_speed_m_s=0.25, timeout_s=2.5, required=False),
+        via("retreat", GripperCommand.CLOSE, max_speed_m_s=0.3, timeout_s=3.0, required=False),
     )
 
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:
@@ -62,5 +64,6 @@ class Sweep(Primitive):
         tilt = quaternion_about_axis("x", -s * torch.deg2rad(theta_deg))
         shelf_yaw = quaternion_about_axis("z", context.shelf_yaw_rad)
         orientation = quaternion_multiply(shelf_yaw, quaternion_multiply(tilt, DOWN_FINGERS_ALONG_X_WXYZ))
-        positions = [point(y, clear), point(y, h), point(y_end, h), point(y_end, clear)]
-        return stack_poses(positions, [orientation] * 4)
+        retreat = context.shelf_to_world(torch.stack([torch.full_like(y, -RETREAT_M), torch.zeros_like(y), clear], dim=-1))
+        positions = [point(y, clear), point(y, h), point(y_end, h), point(y_end, clear), retreat]
+        return stack_poses(positions, [orientation] * 5)

@@ -9,11 +9,11 @@ it is inserted (positive leans its top towards that wall, like the objects).
 Phase 1 (key poses 0-4) grasps: the gripper comes from beyond the table edge, horizontal,
 its fingers closing vertically on the overhang, yawed 20 deg towards the shelf (which keeps
 the wrist off its joint limit); it closes by contact and friction only, and lifts. Phase 2
-(key poses 5-12) depends on how the item hangs in the hand: the executor measures the hang
+(key poses 5-13) depends on how the item hangs in the hand: the executor measures the hang
 length after phase 1 and regenerates these poses with the same function. It raises the item
 high enough to turn it upright in free space, enters the shelf through its open front above
 the free slot, lowers, slides, opens the gripper and withdraws straight up, so it does not
-drag the item back out.
+drag the item back out, and retreats in front of the shelf.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ TURN_CLEARANCE_M = 0.08  # item's far end above the table when turned upright
 FRONT_GAP_M = 0.05  # in front of the shelf's opening before entering
 ENTRY_CLEARANCE_M = 0.04  # item's lower end above its release height while entering
 WITHDRAW_M = 0.12  # straight up after release
+RETREAT_M = 0.10  # then back out in front of the shelf, so the next posture reset is short
 PHASE_2_FIRST_POSE = 5
 
 SIDE_GRASP_WXYZ = quaternion_from_matrix_constant([[0, 0, 1], [-1, 0, 0], [0, -1, 0]])
@@ -86,6 +87,7 @@ class Transport(Primitive):
             wait_for_gripper=True,
         ),
         via("withdraw", GripperCommand.OPEN, max_speed_m_s=0.15, timeout_s=3.0, required=False),
+        via("retreat", GripperCommand.OPEN, max_speed_m_s=0.3, timeout_s=3.0, required=False),
     )
 
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:
@@ -147,8 +149,9 @@ class Transport(Primitive):
             shelf_point(x_mid, y_end, release_z),
             shelf_point(x_mid, y_end, release_z),
             shelf_point(x_mid, y_end, release_z + WITHDRAW_M),
+            shelf_point(x_front - RETREAT_M, torch.zeros_like(y), release_z + WITHDRAW_M),
         ]
-        quaternions = [grasp_orientation] * 6 + [upright, upright, tilted, tilted, upright, upright, upright]
+        quaternions = [grasp_orientation] * 6 + [upright, upright, tilted, tilted, upright, upright, upright, upright]
         return stack_poses(positions, quaternions)
 
 

@@ -108,7 +108,7 @@ class SimBackend(StrictModel):
 
     kind: Literal["sim"]
     control_rate_hz: Annotated[float, Field(gt=0, le=500)] = 20.0  # OSC control rate, Hz
-    settle_steps: Annotated[int, Field(ge=0, le=5000)] = 1000  # max physics steps to settle objects
+    settle_steps: Annotated[int, Field(ge=0, le=5000)] = 1500  # max physics steps to settle objects
     osc_kp: Annotated[float, Field(gt=0, le=2000)] = 300.0  # OSC stiffness (robosuite default 150)
     multiccd: bool = False  # MuJoCo multi-point convex collision (stops the Robotiq85 closing: keep off)
 

@@ -26,10 +26,16 @@ def test_builds_settles_without_interpenetration(built):
     for seed in SEEDS:
         info = sim.reset(seed)
         assert info.settled, f"seed {seed}: objects still moving after {info.settle_steps} steps"
-        assert sim.penetrations() == []
+        # Soft contacts at rest sink about a millimetre under load; more is interpenetration
+        # (the start, before settling, is checked by SimCell itself at the 1 mm tolerance).
+        assert [p for p in sim.penetrations() if p.depth_m > 0.002] == []
         state = sim.state()
-        velocities = sim.data.qvel[sim._object_dofs].reshape(-1, 6)
-        assert np.abs(velocities).max() < 0.05
+        # At rest: a quarter second more (the arm holding still) moves nothing noticeably.
+        sim.hold(5)
+        later = sim.state()
+        for before, after in zip(state.objects, later.objects):
+            shift_m = np.linalg.norm(np.subtract(before.position_in_world_m, after.position_in_world_m))
+            assert shift_m < 0.002 and abs(before.tilt_deg() - after.tilt_deg()) < 1.0, before.name
         shelf = state.shelf
         for obj in state.objects:
             centre_in_shelf = shelf.to_shelf_frame(np.array(obj.position_in_world_m))
