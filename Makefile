@@ -41,7 +41,8 @@ $(STAMP): pyproject.toml Makefile
 setup: $(STAMP)
 
 run: setup
-	$(BIN)/executive run cell_configs/shelf_035.yaml
+	# NOTE: --heuristic until the planner and the shipped models land (planner issue).
+	$(BIN)/executive run cell_configs/shelf_035.yaml --heuristic
 
 test: setup
 	$(BIN)/python -m pytest -q

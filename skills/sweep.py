@@ -64,6 +64,8 @@ class Sweep(Primitive):
         tilt = quaternion_about_axis("x", -s * torch.deg2rad(theta_deg))
         shelf_yaw = quaternion_about_axis("z", context.shelf_yaw_rad)
         orientation = quaternion_multiply(shelf_yaw, quaternion_multiply(tilt, DOWN_FINGERS_ALONG_X_WXYZ))
-        retreat = context.shelf_to_world(torch.stack([torch.full_like(y, -RETREAT_M), torch.zeros_like(y), clear], dim=-1))
+        retreat = context.shelf_to_world(
+            torch.stack([torch.full_like(y, -RETREAT_M), torch.zeros_like(y), clear], dim=-1)
+        )
         positions = [point(y, clear), point(y, h), point(y_end, h), point(y_end, clear), retreat]
         return stack_poses(positions, [orientation] * 5)

@@ -151,7 +151,16 @@ class Transport(Primitive):
             shelf_point(x_mid, y_end, release_z + WITHDRAW_M),
             shelf_point(x_front - RETREAT_M, torch.zeros_like(y), release_z + WITHDRAW_M),
         ]
-        quaternions = [grasp_orientation] * 6 + [upright, upright, tilted, tilted, upright, upright, upright, upright]
+        quaternions = [grasp_orientation] * 6 + [
+            upright,
+            upright,
+            tilted,
+            tilted,
+            upright,
+            upright,
+            upright,
+            upright,
+        ]
         return stack_poses(positions, quaternions)
 
 
