@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import torch
 
 from skills.context import SkillContext
-from skills.robot import GripperCommand, KeyPose, MotionGoal
+from skills.robot import GripperCommand, KeyPose, KeyPoseSettings, MotionGoal
 from skills.rotations import quaternion_about_axis, quaternion_from_matrix_constant, quaternion_multiply
 
 DOWN_WXYZ = quaternion_from_matrix_constant([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
@@ -30,25 +30,9 @@ DOWN_FINGERS_ALONG_X_WXYZ = quaternion_multiply(
 """Gripper pointing down, fingers closing along world x."""
 
 
-@dataclass(frozen=True)
-class KeyPoseSpec:
-    """Static execution settings of one key pose (see :class:`skills.robot.KeyPose`)."""
-
-    label: str
-    gripper: GripperCommand
-    max_speed_m_s: float = 0.2
-    tolerance_m: float = 0.01
-    tolerance_rad: float = 0.05
-    timeout_s: float = 3.0
-    required: bool = True
-    gain: float = 1.0
-    wait_for_gripper: bool = False
-    must_rest: bool = True
-
-
-def via(label: str, gripper: GripperCommand, **settings) -> KeyPoseSpec:
+def via(label: str, gripper: GripperCommand, **settings: float | bool) -> KeyPoseSettings:
     """A via point: loose tolerance, no need to come to rest."""
-    return KeyPoseSpec(label, gripper, tolerance_m=0.02, tolerance_rad=0.1, must_rest=False, **settings)
+    return KeyPoseSettings(label, gripper, tolerance_m=0.02, tolerance_rad=0.1, must_rest=False, **settings)
 
 
 @dataclass(frozen=True)
@@ -68,7 +52,7 @@ class Primitive(ABC):
     """A behavior primitive; subclasses define ``name``, ``specs`` and ``key_poses``."""
 
     name: str
-    specs: tuple[KeyPoseSpec, ...]
+    specs: tuple[KeyPoseSettings, ...]
 
     @abstractmethod
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:
@@ -108,20 +92,11 @@ class Primitive(ABC):
         for index, spec in list(enumerate(self.specs))[first:stop]:
             poses.append(
                 KeyPose(
-                    label=spec.label,
                     position_in_world_m=tuple(float(v) for v in batch.positions_in_world_m[0, index]),
                     quaternion_wxyz_in_world=tuple(
                         float(v) for v in batch.quaternions_wxyz_in_world[0, index]
                     ),
-                    gripper=spec.gripper,
-                    max_speed_m_s=spec.max_speed_m_s,
-                    tolerance_m=spec.tolerance_m,
-                    tolerance_rad=spec.tolerance_rad,
-                    timeout_s=spec.timeout_s,
-                    required=spec.required,
-                    gain=spec.gain,
-                    wait_for_gripper=spec.wait_for_gripper,
-                    must_rest=spec.must_rest,
+                    settings=spec,
                 )
             )
         return MotionGoal(key_poses=tuple(poses), timeout_s=timeout_s)

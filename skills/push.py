@@ -15,7 +15,14 @@ from __future__ import annotations
 import torch
 
 from skills.context import SkillContext
-from skills.primitive import DOWN_FINGERS_ALONG_X_WXYZ, KeyPoseBatch, KeyPoseSpec, Primitive, stack_poses, via
+from skills.primitive import (
+    DOWN_FINGERS_ALONG_X_WXYZ,
+    KeyPoseBatch,
+    KeyPoseSettings,
+    Primitive,
+    stack_poses,
+    via,
+)
 from skills.robot import GripperCommand
 from skills.rotations import quaternion_about_axis, quaternion_multiply
 
@@ -30,8 +37,8 @@ class Push(Primitive):
     name = "push"
     specs = (
         via("above", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0),
-        KeyPoseSpec("down", GripperCommand.OPEN, max_speed_m_s=0.2, tolerance_m=0.01, timeout_s=2.0),
-        KeyPoseSpec(
+        KeyPoseSettings("down", GripperCommand.OPEN, max_speed_m_s=0.2, tolerance_m=0.01, timeout_s=2.0),
+        KeyPoseSettings(
             "push",
             GripperCommand.OPEN,
             max_speed_m_s=0.1,

@@ -24,13 +24,11 @@ class GripperCommand(enum.Enum):
 
 
 @dataclass(frozen=True)
-class KeyPose:
-    """A pose the end effector must pass through, with its gripper command.
+class KeyPoseSettings:
+    """How a key pose is approached and when it counts as reached.
 
     Attributes:
         label: What the pose is for (``approach``, ``sweep``, ``grasp`` ...).
-        position_in_world_m: Grip-site target, shape (3,).
-        quaternion_wxyz_in_world: Grip-site orientation target, shape (4,).
         gripper: Gripper command held from this key pose on.
         max_speed_m_s: Speed of the moving target towards this pose.
         tolerance_m: Position error under which the pose counts as reached.
@@ -46,10 +44,8 @@ class KeyPose:
     """
 
     label: str
-    position_in_world_m: tuple[float, float, float]
-    quaternion_wxyz_in_world: tuple[float, float, float, float]
     gripper: GripperCommand
-    max_speed_m_s: float = 0.15
+    max_speed_m_s: float = 0.2
     tolerance_m: float = 0.01
     tolerance_rad: float = 0.05
     timeout_s: float = 3.0
@@ -57,6 +53,31 @@ class KeyPose:
     gain: float = 1.0
     wait_for_gripper: bool = False
     must_rest: bool = True
+
+
+@dataclass(frozen=True)
+class KeyPose:
+    """A pose the end effector must pass through.
+
+    Attributes:
+        position_in_world_m: Grip-site target, shape (3,).
+        quaternion_wxyz_in_world: Grip-site orientation target, shape (4,).
+        settings: How it is approached and when it counts as reached.
+    """
+
+    position_in_world_m: tuple[float, float, float]
+    quaternion_wxyz_in_world: tuple[float, float, float, float]
+    settings: KeyPoseSettings
+
+    @property
+    def label(self) -> str:
+        """The settings' label."""
+        return self.settings.label
+
+    @property
+    def gripper(self) -> GripperCommand:
+        """The settings' gripper command."""
+        return self.settings.gripper
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,14 @@ from __future__ import annotations
 import torch
 
 from skills.context import SkillContext
-from skills.primitive import DOWN_FINGERS_ALONG_X_WXYZ, KeyPoseBatch, KeyPoseSpec, Primitive, stack_poses, via
+from skills.primitive import (
+    DOWN_FINGERS_ALONG_X_WXYZ,
+    KeyPoseBatch,
+    KeyPoseSettings,
+    Primitive,
+    stack_poses,
+    via,
+)
 from skills.robot import GripperCommand
 from skills.rotations import quaternion_about_axis, quaternion_multiply
 
@@ -28,7 +35,7 @@ class Sweep(Primitive):
 
     name = "sweep"
     specs = (
-        KeyPoseSpec(
+        KeyPoseSettings(
             "above",
             GripperCommand.CLOSE,
             max_speed_m_s=0.35,
@@ -36,8 +43,8 @@ class Sweep(Primitive):
             tolerance_m=0.015,
             must_rest=False,
         ),
-        KeyPoseSpec("enter", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=2.5, required=False),
-        KeyPoseSpec(
+        KeyPoseSettings("enter", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=2.5, required=False),
+        KeyPoseSettings(
             "sweep",
             GripperCommand.CLOSE,
             max_speed_m_s=0.08,

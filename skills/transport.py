@@ -23,7 +23,7 @@ import math
 import torch
 
 from skills.context import GRASP_DEPTH_M, SkillContext
-from skills.primitive import KeyPoseBatch, KeyPoseSpec, Primitive, stack_poses, via
+from skills.primitive import KeyPoseBatch, KeyPoseSettings, Primitive, stack_poses, via
 from skills.robot import GripperCommand
 from skills.rotations import (
     quaternion_about_axis,
@@ -54,9 +54,11 @@ class Transport(Primitive):
     phase_2_first_pose = PHASE_2_FIRST_POSE
     specs = (
         via("approach", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0),
-        KeyPoseSpec("pregrasp", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0, tolerance_m=0.008),
-        KeyPoseSpec("grasp", GripperCommand.OPEN, max_speed_m_s=0.08, timeout_s=3.0, tolerance_m=0.006),
-        KeyPoseSpec(
+        KeyPoseSettings(
+            "pregrasp", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0, tolerance_m=0.008
+        ),
+        KeyPoseSettings("grasp", GripperCommand.OPEN, max_speed_m_s=0.08, timeout_s=3.0, tolerance_m=0.006),
+        KeyPoseSettings(
             "close",
             GripperCommand.CLOSE,
             max_speed_m_s=0.05,
@@ -66,7 +68,7 @@ class Transport(Primitive):
         ),
         via("lift", GripperCommand.CLOSE, max_speed_m_s=0.06, timeout_s=2.0, required=False),
         via("raise", GripperCommand.CLOSE, max_speed_m_s=0.2, timeout_s=3.0),
-        KeyPoseSpec(
+        KeyPoseSettings(
             "turn",
             GripperCommand.CLOSE,
             max_speed_m_s=0.2,
@@ -75,10 +77,10 @@ class Transport(Primitive):
             tolerance_rad=0.08,
         ),
         via("front", GripperCommand.CLOSE, max_speed_m_s=0.2, timeout_s=4.0),
-        KeyPoseSpec("insert", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=3.0, tolerance_m=0.015),
-        KeyPoseSpec("lower", GripperCommand.CLOSE, max_speed_m_s=0.06, timeout_s=2.5, required=False),
-        KeyPoseSpec("slide", GripperCommand.CLOSE, max_speed_m_s=0.05, timeout_s=2.5, required=False),
-        KeyPoseSpec(
+        KeyPoseSettings("insert", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=3.0, tolerance_m=0.015),
+        KeyPoseSettings("lower", GripperCommand.CLOSE, max_speed_m_s=0.06, timeout_s=2.5, required=False),
+        KeyPoseSettings("slide", GripperCommand.CLOSE, max_speed_m_s=0.05, timeout_s=2.5, required=False),
+        KeyPoseSettings(
             "release",
             GripperCommand.OPEN,
             max_speed_m_s=0.05,

@@ -208,12 +208,13 @@ class SimRobot:
 
     def _step_motion(self, goal: MotionGoal) -> None:
         pose = goal.key_poses[self._pose_index]
-        self._gripper_action = 1.0 if pose.gripper is GripperCommand.CLOSE else -1.0
+        settings = pose.settings
+        self._gripper_action = 1.0 if settings.gripper is GripperCommand.CLOSE else -1.0
         target_position = np.array(pose.position_in_world_m)
         target_rotation = _quat_to_rotation(pose.quaternion_wxyz_in_world)
 
         # Move the setpoint towards the key pose.
-        step_m = pose.max_speed_m_s * self._control_dt_s
+        step_m = settings.max_speed_m_s * self._control_dt_s
         offset = target_position - self._setpoint_position
         distance = float(np.linalg.norm(offset))
         self._setpoint_position = (
@@ -229,8 +230,8 @@ class SimRobot:
 
         current = np.array(self.sim.gripper_state().position_in_world_m)
         commanded = (
-            current + pose.gain * (self._setpoint_position - current)
-            if pose.gain != 1.0
+            current + settings.gain * (self._setpoint_position - current)
+            if settings.gain != 1.0
             else self._setpoint_position
         )
         self._env_step(commanded)
@@ -259,13 +260,13 @@ class SimRobot:
         at_target = (
             distance <= step_m
             and angle <= step_rad
-            and position_error_m <= pose.tolerance_m
-            and orientation_error_rad <= pose.tolerance_rad
-            and (not pose.must_rest or speed_m_s <= REST_SPEED_M_S)
-            and (not pose.wait_for_gripper or self._finger_rest_steps >= FINGER_REST_STEPS)
+            and position_error_m <= settings.tolerance_m
+            and orientation_error_rad <= settings.tolerance_rad
+            and (not settings.must_rest or speed_m_s <= REST_SPEED_M_S)
+            and (not settings.wait_for_gripper or self._finger_rest_steps >= FINGER_REST_STEPS)
         )
-        timed_out = now_s - self._pose_started_s > pose.timeout_s
-        if at_target or (timed_out and not pose.required):
+        timed_out = now_s - self._pose_started_s > settings.timeout_s
+        if at_target or (timed_out and not settings.required):
             self._reached.append((pose.label, now_s - self._goal_started_s))
             self._pose_index += 1
             self._pose_started_s = now_s
@@ -276,7 +277,7 @@ class SimRobot:
         elif timed_out:
             self._end(
                 GoalState.FAILED,
-                f"key pose '{pose.label}' not reached within {pose.timeout_s:g} s "
+                f"key pose '{pose.label}' not reached within {settings.timeout_s:g} s "
                 f"({position_error_m * 1000:.0f} mm, {math.degrees(orientation_error_rad):.1f} deg off)",
             )
             return
