@@ -35,6 +35,21 @@ def via(label: str, gripper: GripperCommand, **settings: float | bool) -> KeyPos
     return KeyPoseSettings(label, gripper, tolerance_m=0.02, tolerance_rad=0.1, must_rest=False, **settings)
 
 
+def press(
+    label: str, gripper: GripperCommand, *, max_speed_m_s: float, gain: float, timeout_s: float
+) -> KeyPoseSettings:
+    """A slow contact segment that presses on (gain > 1) and may stop short of its pose."""
+    return KeyPoseSettings(
+        label,
+        gripper,
+        max_speed_m_s=max_speed_m_s,
+        timeout_s=timeout_s,
+        required=False,
+        gain=gain,
+        must_rest=False,
+    )
+
+
 @dataclass(frozen=True)
 class KeyPoseBatch:
     """Key poses of B parameter vectors.

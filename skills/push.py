@@ -20,6 +20,7 @@ from skills.primitive import (
     KeyPoseBatch,
     KeyPoseSettings,
     Primitive,
+    press,
     stack_poses,
     via,
 )
@@ -38,15 +39,7 @@ class Push(Primitive):
     specs = (
         via("above", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0),
         KeyPoseSettings("down", GripperCommand.OPEN, max_speed_m_s=0.2, tolerance_m=0.01, timeout_s=2.0),
-        KeyPoseSettings(
-            "push",
-            GripperCommand.OPEN,
-            max_speed_m_s=0.1,
-            timeout_s=2.0,
-            required=False,
-            gain=1.3,
-            must_rest=False,
-        ),
+        press("push", GripperCommand.OPEN, max_speed_m_s=0.1, gain=1.3, timeout_s=2.0),
         via("back_off", GripperCommand.OPEN, max_speed_m_s=0.2, timeout_s=1.5, required=False),
         via("lift", GripperCommand.OPEN, max_speed_m_s=0.3, timeout_s=2.0, required=False),
     )

@@ -20,6 +20,7 @@ from skills.primitive import (
     KeyPoseBatch,
     KeyPoseSettings,
     Primitive,
+    press,
     stack_poses,
     via,
 )
@@ -44,15 +45,7 @@ class Sweep(Primitive):
             must_rest=False,
         ),
         KeyPoseSettings("enter", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=2.5, required=False),
-        KeyPoseSettings(
-            "sweep",
-            GripperCommand.CLOSE,
-            max_speed_m_s=0.08,
-            timeout_s=3.0,
-            required=False,
-            gain=1.2,
-            must_rest=False,
-        ),
+        press("sweep", GripperCommand.CLOSE, max_speed_m_s=0.08, gain=1.2, timeout_s=3.0),
         via("lift", GripperCommand.CLOSE, max_speed_m_s=0.25, timeout_s=2.5, required=False),
         via("retreat", GripperCommand.CLOSE, max_speed_m_s=0.3, timeout_s=3.0, required=False),
     )
