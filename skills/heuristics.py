@@ -19,6 +19,8 @@ PUSH_START_GAP_M = 0.02  # start this far behind the item's end face
 PUSH_TARGET_OVERHANG_M = REQUIRED_OVERHANG_M + 0.025  # aim past the minimum the grasp needs
 TRANSPORT_RELEASE_HEIGHT_M = 0.015
 GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction
+OPEN_FINGER_HALF_SPREAD_M = 0.055  # each open finger pad this far from the grip site
+NARROW_ITEM_MARGIN_M = 0.02  # items narrower than the spread minus this slip between the fingers
 
 
 def _clip(space: ParameterSpace, values: dict[str, float]) -> dict[str, float]:
@@ -44,7 +46,10 @@ def heuristic_parameters(skill: str, context: SkillContext, space: ParameterSpac
         end_face_y = float(context.item_center_in_world_m[1]) + item_length / 2
         current_overhang = end_face_y - float(context.table_edge_y_m)
         distance = PUSH_START_GAP_M + max(0.0, PUSH_TARGET_OVERHANG_M - current_overhang)
-        values = {"x_m": 0.0, "y_m": -(item_length / 2 + PUSH_START_GAP_M), "d_m": distance}
+        # A narrow item (the Clorox bottle) fits between the open fingers: push it with one.
+        narrow = float(context.item_size_m[0]) < 2 * OPEN_FINGER_HALF_SPREAD_M - NARROW_ITEM_MARGIN_M
+        x_start = OPEN_FINGER_HALF_SPREAD_M if narrow else 0.0
+        values = {"x_m": x_start, "y_m": -(item_length / 2 + PUSH_START_GAP_M), "d_m": distance}
     elif skill == "transport":
         slot_centre = (float(context.free_start_m) + float(context.free_end_m)) / 2
         values = {"y_m": slot_centre, "h_m": TRANSPORT_RELEASE_HEIGHT_M, "d_m": 0.0, "theta_deg": 0.0}
