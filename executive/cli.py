@@ -261,6 +261,32 @@ def command_skill(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS if outcome.state is ExecutionState.SUCCEEDED else EXIT_TASK_FAILED
 
 
+def command_collect(args: argparse.Namespace) -> int:
+    import executive.backends.sim  # noqa: F401 - chooses headless rendering before mujoco loads
+    from executive.collect import CollectionError, collect
+
+    try:
+        counts = collect(
+            args.cell,
+            skill=args.skill,
+            episodes=args.episodes,
+            workers=args.workers,
+            seed=args.seed,
+            out=args.out,
+            particles_per_object=args.particles_per_object,
+        )
+    except CollectionError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(
+        f"{args.skill}: {counts['recorded']} recorded, {counts['skipped']} skipped, "
+        f"{counts['already_done']} already in {args.out}"
+    )
+    for reason, count in sorted(counts["reasons"].items(), key=lambda item: -item[1]):
+        print(f"  skipped {count}: {reason}")
+    return EXIT_SUCCESS
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="executive", description="Behavior-tree task executive for robotic shelf stowing."
@@ -293,6 +319,18 @@ def build_parser() -> argparse.ArgumentParser:
     skill.add_argument("--seed", type=_non_negative_int, help="scene seed (default: the cell's seed)")
     skill.add_argument("--report", type=Path, help="write key poses, result and object poses as JSON")
     skill.set_defaults(handler=command_skill)
+
+    collect = commands.add_parser("collect", help="collect dynamics data (random cells and skill parameters)")
+    collect.add_argument(
+        "--cell", type=Path, default=Path("cell_configs/collection.yaml"), help="a collection cell"
+    )
+    collect.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    collect.add_argument("--episodes", type=_positive_int, default=300)
+    collect.add_argument("--workers", type=_positive_int, default=2)
+    collect.add_argument("--seed", type=_non_negative_int, default=0)
+    collect.add_argument("--particles-per-object", type=_positive_int, default=64)
+    collect.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
+    collect.set_defaults(handler=command_collect)
     return parser
 
 

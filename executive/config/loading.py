@@ -174,7 +174,8 @@ def _object_extent_range(
     return choice.random_box.size_m.min, choice.random_box.size_m.max
 
 
-def _catalog_problems(config: CellConfig, catalog: dict[str, CatalogObject]) -> list[str]:
+def catalog_problems(config: CellConfig, catalog: dict[str, CatalogObject]) -> list[str]:
+    """Problems of ``config`` that need the catalog (keys, roles, deformables, free slot)."""
     problems: list[str] = []
     placed = [(f"shelf_objects.objects[{i}]", c, "shelf") for i, c in enumerate(config.shelf_objects.objects)]
     placed.append(("table_item.object", config.table_item.object, "table"))
@@ -257,7 +258,7 @@ def load_cell(path: str | Path) -> LoadedCell:
     config: CellConfig = _parse(CellConfig, data, path)
     catalog = load_catalog(path.parent / CATALOG_RELATIVE_PATH)
     loaded = LoadedCell(config=config, catalog=catalog, path=path)
-    problems = _fallback_problems(config) + _catalog_problems(config, catalog) + _path_problems(loaded)
+    problems = _fallback_problems(config) + catalog_problems(config, catalog) + _path_problems(loaded)
     if problems:
         raise ConfigError(path, problems)
     return loaded

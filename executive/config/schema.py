@@ -363,6 +363,39 @@ class ModelConfig(StrictModel):
     checkpoints: dict[Literal["sweep", "push", "transport"], str] = {}  # skill -> checkpoint path
 
 
+class IntRange(StrictModel):
+    """A closed integer interval ``[min, max]``."""
+
+    min: int
+    max: int
+
+    @model_validator(mode="after")
+    def _ordered(self) -> IntRange:
+        if self.min > self.max:
+            raise ValueError(f"min ({self.min}) must not exceed max ({self.max})")
+        return self
+
+
+class CollectionConfig(StrictModel):
+    """How ``executive collect`` varies the cell per episode (dynamics data, not a real cell).
+
+    Each episode draws a shelf width and an object count; the first ``count`` entries of
+    ``shelf_objects.objects`` are used, with their own size, density and tilt ranges.
+    """
+
+    shelf_width_m: FloatRange  # m, within 0.18-0.35
+    shelf_object_count: IntRange  # within 2 and the number of listed shelf objects
+
+    @field_validator("shelf_width_m")
+    @classmethod
+    def _width(cls, value: FloatRange) -> FloatRange:
+        if value.min < SHELF_WIDTH_MIN_M or value.max > SHELF_WIDTH_MAX_M:
+            raise ValueError(
+                f"must lie within {SHELF_WIDTH_MIN_M}-{SHELF_WIDTH_MAX_M} m (got {value.min}-{value.max})"
+            )
+        return value
+
+
 class PerceptionConfig(StrictModel):
     """Where the Perceive step gets the scene state."""
 
@@ -391,6 +424,7 @@ class CellConfig(StrictModel):
     planner: PlannerBudget = PlannerBudget()
     model: ModelConfig = ModelConfig()
     demonstration: str | None = None  # path of the demonstration file (the planner issue's)
+    collection: CollectionConfig | None = None  # only for data collection cells
     perception: PerceptionConfig = PerceptionConfig()
 
     @field_validator("skills")
@@ -403,6 +437,18 @@ class CellConfig(StrictModel):
         if order != sorted(order):
             raise ValueError(f"skills must keep the order sweep, push, transport (got {names})")
         return value
+
+    @model_validator(mode="after")
+    def _collection_counts(self) -> CellConfig:
+        if self.collection is not None:
+            count = self.collection.shelf_object_count
+            listed = len(self.shelf_objects.objects)
+            if count.min < MIN_SHELF_OBJECTS or count.max > listed:
+                raise ValueError(
+                    f"collection.shelf_object_count: must lie within {MIN_SHELF_OBJECTS}-{listed} "
+                    f"(the listed shelf objects), got {count.min}-{count.max}"
+                )
+        return self
 
     @field_validator("cameras")
     @classmethod

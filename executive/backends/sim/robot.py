@@ -18,6 +18,7 @@ robot's own mount is a fault that fails the goal and holds the arm.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -60,6 +61,7 @@ class SimRobot:
         self._status: GoalStatus | None = None
         self._gripper_action = -1.0
         self._fault: str | None = None
+        self.on_key_pose_reached: Callable[[str], None] | None = None  # e.g. a data recorder
         self._bind()
         self.home_posture_rad = tuple(float(v) for v in self.sim.env.robots[0].init_qpos)
         self._hold_here()
@@ -268,6 +270,8 @@ class SimRobot:
         timed_out = now_s - self._pose_started_s > settings.timeout_s
         if at_target or (timed_out and not settings.required):
             self._reached.append((pose.label, now_s - self._goal_started_s))
+            if self.on_key_pose_reached is not None:
+                self.on_key_pose_reached(pose.label)
             self._pose_index += 1
             self._pose_started_s = now_s
             self._finger_rest_steps = 0

@@ -1,0 +1,332 @@
+"""``executive collect``: dynamics data from random cells and random skill parameters.
+
+Every episode ``i`` of a run with seed ``s`` draws, from ``numpy.random.default_rng([s, i])``
+only (so any machine gets the same draws): a shelf width and object count within the
+collection cell's ``collection`` ranges, the cell seed (sizes, densities, tilts), and the
+skill's parameters uniformly within the cell's bounds. Sweep and push start from the settled
+scene; transport first runs a heuristic push, unrecorded, and is skipped if that push leaves
+no graspable overhang. The skill then runs in the simulator and the scene is recorded at the
+start and at every key pose reached (see :mod:`models.dynamics_data` for the format).
+
+Episodes that cannot be recorded (no scene fits, objects interpenetrate, an object leaves
+the workspace, a simulator error) are written as ``skipped`` with their reason. Workers run
+episodes in separate processes; the parent writes each finished episode and flags it
+complete, so an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import traceback
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from executive.config.loading import ConfigError, LoadedCell, catalog_problems, load_cell, parse_data
+from executive.config.schema import CellConfig
+from skills.parameter_spaces import ParameterSpace
+
+WORKSPACE_MARGIN_M = 0.10  # an object this far below the table top has left the workspace
+GRIPPER_PARTICLES_PER_BOX = 8
+FINGER_BOXES = (
+    "gripper0_right_left_fingertip_collision",
+    "gripper0_right_left_fingerpad_collision",
+    "gripper0_right_right_fingertip_collision",
+    "gripper0_right_right_fingerpad_collision",
+)
+_MAX_DRAWS = 100
+
+
+class CollectionError(Exception):
+    """The collection cannot start (bad cell, bad arguments); one line."""
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """The draws of one episode.
+
+    Attributes:
+        index: Episode index.
+        shelf_width_m: Drawn shelf width.
+        object_count: Drawn number of shelf objects.
+        cell_seed: Seed of the cell's scene sampling.
+        parameters: Physical skill parameters by name.
+    """
+
+    index: int
+    shelf_width_m: float
+    object_count: int
+    cell_seed: int
+    parameters: dict[str, float]
+
+
+def plan_episode(cell: LoadedCell, skill: str, seed: int, index: int) -> EpisodePlan:
+    """The deterministic draws of episode ``index`` (NumPy only, no simulator)."""
+    config = cell.config
+    assert config.collection is not None
+    rng = np.random.default_rng([seed, index])
+    width_range, count_range = config.collection.shelf_width_m, config.collection.shelf_object_count
+    for _ in range(_MAX_DRAWS):
+        width = round(float(rng.uniform(width_range.min, width_range.max)), 4)
+        count = int(rng.integers(count_range.min, count_range.max + 1))
+        if not catalog_problems(concrete_config(config, width, count), cell.catalog):
+            break
+    else:
+        raise CollectionError(
+            f"episode {index}: no width/count in the collection ranges passes the free-slot rule"
+        )
+    cell_seed = int(rng.integers(0, 2**31 - 1))
+    step = next(s for s in config.skills if s.skill == skill)
+    space = ParameterSpace.from_bounds(skill, step.bounds)
+    parameters = {name: float(rng.uniform(low, high)) for name, low, high in space.bounds}
+    return EpisodePlan(
+        index=index, shelf_width_m=width, object_count=count, cell_seed=cell_seed, parameters=parameters
+    )
+
+
+def concrete_config(config: CellConfig, width_m: float, count: int) -> CellConfig:
+    """The collection cell with one drawn width and object count."""
+    data = config.model_dump(mode="json")
+    data["shelf"]["width_m"] = width_m
+    data["shelf_objects"]["objects"] = data["shelf_objects"]["objects"][:count]
+    data["collection"] = None
+    return parse_data(CellConfig, data)
+
+
+# -- worker side -------------------------------------------------------------------------
+
+_WORKER: dict = {}
+
+
+def _worker_init(cell_path: str, skill: str, seed: int, particles_per_object: int) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER.update(cell=load_cell(cell_path), skill=skill, seed=seed, particles=particles_per_object, sims={})
+
+
+def _gripper_particles_local(model: mujoco.MjModel) -> list[tuple[int, np.ndarray]]:
+    rng = np.random.default_rng(1234)
+    boxes = []
+    for name in FINGER_BOXES:
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        half = model.geom_size[geom]
+        boxes.append((geom, rng.uniform(-half, half, size=(GRIPPER_PARTICLES_PER_BOX, 3))))
+    return boxes
+
+
+def _sim_for(plan: EpisodePlan):
+    from executive.backends.sim.cell import SimCell
+
+    key = (plan.shelf_width_m, plan.object_count)
+    sims = _WORKER["sims"]
+    base: LoadedCell = _WORKER["cell"]
+    if key not in sims:
+        for old in sims.values():
+            old.close()
+        sims.clear()
+        concrete = LoadedCell(config=concrete_config(base.config, *key), catalog=base.catalog, path=base.path)
+        sims[key] = SimCell(concrete, plan.cell_seed)
+        return sims[key]
+    sims[key].reset(plan.cell_seed)
+    return sims[key]
+
+
+def _frame(sim, gripper_boxes, particles_per_object: int) -> dict:
+    state = sim.state()
+    particle_set = sim.particles(particles_per_object, include_fixtures=False)
+    data = sim.data
+    gripper = np.concatenate(
+        [data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T for g, local in gripper_boxes]
+    )
+    return {
+        "object_particles": particle_set.positions_in_world_m.reshape(
+            len(state.objects), particles_per_object, 3
+        ),
+        "object_poses": np.array(
+            [[*o.position_in_world_m, *o.quaternion_wxyz_in_world] for o in state.objects]
+        ),
+        "gripper_particles": gripper,
+        "gripper_poses": np.array(
+            [*state.gripper.position_in_world_m, *state.gripper.quaternion_wxyz_in_world]
+        ),
+        "fingerpad_distance_m": state.gripper.fingerpad_distance_m,
+        "time_s": float(data.time),
+    }
+
+
+def _run_episode(plan: EpisodePlan) -> dict:
+    from executive.backends.sim.cell import SimulationError
+    from executive.backends.sim.robot import SimRobot
+    from executive.backends.sim.scene_sampling import SceneError
+    from executive.skill_runner import CellSkills
+    from skills.execution import ExecutionState
+
+    skill, particles = _WORKER["skill"], _WORKER["particles"]
+    record = {
+        "index": plan.index,
+        "status": "skipped",
+        "reason": "",
+        "cell_seed": plan.cell_seed,
+        "shelf_width_m": plan.shelf_width_m,
+        "parameter_names": list(plan.parameters),
+        "parameters": list(plan.parameters.values()),
+    }
+    try:
+        sim = _sim_for(plan)
+        robot = SimRobot(sim)
+        skills = CellSkills(sim.cell, robot, sim.state)
+        if skill == "transport":
+            push = skills.execute("push", skills.heuristic("push"))
+            if push.state is not ExecutionState.SUCCEEDED or not push.checks["graspable"]:
+                record["reason"] = (
+                    f"the push before transport left no graspable overhang ({push.checks.get('overhang_m')} m)"
+                )
+                return record
+        gripper_boxes = _gripper_particles_local(sim.model)
+        frames, labels = [_frame(sim, gripper_boxes, particles)], ["start"]
+
+        def on_reached(label: str) -> None:
+            frames.append(_frame(sim, gripper_boxes, particles))
+            labels.append(label)
+
+        robot.on_key_pose_reached = on_reached
+        execution = skills.execution(skill, plan.parameters)
+        start_s = float(sim.data.time)
+        execution.run_to_end()
+        table_top = sim.cell.config.table.top_height_m
+        lowest = min(o.position_in_world_m[2] for o in sim.state().objects)
+        if lowest < table_top - WORKSPACE_MARGIN_M:
+            record["reason"] = f"an object left the workspace (fell to z = {lowest:.2f} m)"
+            return record
+        if len(frames) < 2:
+            record["reason"] = f"no key pose reached ({execution.record.reason})"
+            return record
+    except (SceneError, SimulationError) as error:
+        record["reason"] = str(error)
+        return record
+    except Exception as error:  # noqa: BLE001 - a simulator error skips this episode only
+        record["reason"] = f"simulator error: {type(error).__name__}: {error}"
+        record["traceback"] = traceback.format_exc(limit=3)
+        return record
+
+    targets = [
+        pose.position_in_world_m + pose.quaternion_wxyz_in_world for pose in execution.record.key_poses
+    ]
+    gripper_poses = np.array([f["gripper_poses"] for f in frames])
+    planned = np.array([targets[k] if k < len(targets) else gripper_poses[k] for k in range(len(frames))])
+    specs = sim.scene_sample.objects
+    record.update(
+        status="ok",
+        labels=labels,
+        execution_state=execution.state.value,
+        object_particles=np.array([f["object_particles"] for f in frames]),
+        object_poses=np.array([f["object_poses"] for f in frames]),
+        object_local_particles=np.array([sim._particle_cache[(o.spec.name, particles)] for o in specs]),
+        object_sizes=np.array([o.spec.size_m for o in specs]),
+        object_is_item=np.array([o.spec.role == "item" for o in specs]),
+        fixture_particles=sim.particles(particles, include_fixtures=True)
+        .positions_in_world_m[len(specs) * particles :]
+        .reshape(-1, particles, 3),
+        gripper_particles=np.array([f["gripper_particles"] for f in frames]),
+        gripper_poses=gripper_poses,
+        fingerpad_distance_m=np.array([f["fingerpad_distance_m"] for f in frames]),
+        planned_gripper_poses=planned,
+        time_s=np.array([f["time_s"] - start_s for f in frames]),
+    )
+    return record
+
+
+# -- parent side -------------------------------------------------------------------------
+
+
+def collect(
+    cell_path: str | Path,
+    *,
+    skill: str,
+    episodes: int,
+    workers: int,
+    seed: int,
+    out: str | Path,
+    particles_per_object: int = 64,
+    progress: bool = True,
+) -> dict:
+    """Collects ``episodes`` episodes of ``skill`` into ``out`` (resuming a previous run).
+
+    Returns:
+        Counts: ``recorded``, ``skipped``, ``already_done``, and the reasons of skips.
+
+    Raises:
+        CollectionError: The cell is not a collection cell, or the arguments are unusable.
+    """
+    from tqdm import tqdm
+
+    from models.dynamics_data import DatasetError, completed_indices, open_for_writing, write_episode
+
+    try:
+        cell = load_cell(cell_path)
+    except ConfigError as error:
+        raise CollectionError(str(error).splitlines()[0]) from None
+    if cell.config.collection is None:
+        raise CollectionError(f"{cell_path}: not a collection cell (it has no 'collection' section)")
+    if skill not in {s.skill for s in cell.config.skills} or (
+        skill == "transport" and "push" not in {s.skill for s in cell.config.skills}
+    ):
+        raise CollectionError(
+            f"{cell_path}: skill {skill!r} (and push, for transport) must be steps of the cell"
+        )
+    if episodes < 1 or workers < 1 or particles_per_object < 1:
+        raise CollectionError("--episodes, --workers and --particles-per-object must be at least 1")
+    try:
+        handle = open_for_writing(
+            Path(out),
+            skill=skill,
+            seed=seed,
+            cell=cell.config.cell_id,
+            particles_per_object=particles_per_object,
+            gripper_particles=GRIPPER_PARTICLES_PER_BOX * len(FINGER_BOXES),
+        )
+    except DatasetError as error:
+        raise CollectionError(str(error)) from None
+    done = completed_indices(handle)
+    todo = [plan_episode(cell, skill, seed, index) for index in range(episodes) if index not in done]
+    counts = {"recorded": 0, "skipped": 0, "already_done": len(done & set(range(episodes))), "reasons": {}}
+    bar = tqdm(
+        total=episodes,
+        initial=counts["already_done"],
+        desc=f"collect {skill}",
+        unit="episode",
+        disable=not progress,
+    )
+    context = get_context("fork")
+    initargs = (str(cell_path), skill, seed, particles_per_object)
+    try:
+        if workers == 1:
+            _worker_init(*initargs)
+            results = map(_run_episode, todo)
+            pool = None
+        else:
+            pool = context.Pool(workers, initializer=_worker_init, initargs=initargs)
+            results = pool.imap_unordered(_run_episode, todo)
+        for record in results:
+            write_episode(handle, record)
+            if record["status"] == "ok":
+                counts["recorded"] += 1
+            else:
+                counts["skipped"] += 1
+                key = record["reason"].split(" (")[0]
+                counts["reasons"][key] = counts["reasons"].get(key, 0) + 1
+            bar.update(1)
+            bar.set_postfix(recorded=counts["recorded"], skipped=counts["skipped"])
+        if pool is not None:
+            pool.close()
+            pool.join()
+    finally:
+        bar.close()
+        handle.close()
+        if workers == 1:
+            for sim in _WORKER.get("sims", {}).values():
+                sim.close()
+    return counts

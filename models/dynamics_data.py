@@ -1,0 +1,249 @@
+"""The on-disk format of dynamics data (HDF5) and its validating loader.
+
+One file ``episodes.h5`` per dataset folder, one group per episode ``ep_000123``.
+
+Root attributes: ``format_version`` (:data:`FORMAT_VERSION`), ``skill``, ``seed``, ``cell``,
+``particles_per_object``, ``gripper_particles``.
+
+Episode group attributes: ``index``, ``status`` (``ok`` or ``skipped``), ``reason`` (why
+skipped, else ""), ``complete`` (set last: a group without it is an interrupted write and is
+dropped on resume), ``cell_seed``, ``shelf_width_m``, ``parameter_names`` and ``parameters``
+(physical units), ``labels`` (the key-pose label of each frame; frame 0 is ``start``),
+``execution_state`` (how the skill's execution ended: random parameters often end early,
+and the frames up to there are still valid dynamics), ``traceback`` (simulator errors).
+
+Episode datasets (only for ``ok`` episodes; T frames, M dynamic objects, P particles per
+object, F fixtures, G gripper particles; float32, metres, world frame):
+
+- ``object_particles`` (T, M, P, 3) and ``object_poses`` (T, M, 7: position, quaternion wxyz)
+- ``object_local_particles`` (M, P, 3): each particle's offset from its object's centre
+- ``object_sizes`` (M, 3), ``object_is_item`` (M,) bool
+- ``fixture_particles`` (F, P, 3): the static table top and shelf parts (they never move)
+- ``gripper_particles`` (T, G, 3), ``gripper_poses`` (T, 7), ``fingerpad_distance_m`` (T,)
+- ``planned_gripper_poses`` (T, 7): the key pose the gripper was sent towards next from each
+  frame (the last frame repeats its own pose)
+- ``time_s`` (T,): robot time of each frame from the skill's start
+
+Split: fixed by episode index, 80/10/10: ``index % 10`` in 0-7 train, 8 validation, 9 test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import h5py
+import numpy as np
+
+FORMAT_VERSION = 1
+FILE_NAME = "episodes.h5"
+FRAME_DATASETS = {
+    "object_particles": 4,
+    "object_poses": 3,
+    "gripper_particles": 3,
+    "gripper_poses": 2,
+    "fingerpad_distance_m": 1,
+    "planned_gripper_poses": 2,
+    "time_s": 1,
+}
+STATIC_DATASETS = {
+    "object_local_particles": 3,
+    "object_sizes": 2,
+    "object_is_item": 1,
+    "fixture_particles": 3,
+}
+
+Split = Literal["train", "validation", "test"]
+
+
+class DatasetError(Exception):
+    """A dynamics data file that cannot be used; the message says what and where."""
+
+
+def split_of(index: int) -> Split:
+    """The fixed split of episode ``index``."""
+    remainder = index % 10
+    return "train" if remainder < 8 else ("validation" if remainder == 8 else "test")
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One recorded execution of a primitive (arrays as described in the module docstring)."""
+
+    index: int
+    cell_seed: int
+    shelf_width_m: float
+    parameter_names: tuple[str, ...]
+    parameters: np.ndarray
+    labels: tuple[str, ...]
+    object_particles: np.ndarray
+    object_poses: np.ndarray
+    object_local_particles: np.ndarray
+    object_sizes: np.ndarray
+    object_is_item: np.ndarray
+    fixture_particles: np.ndarray
+    gripper_particles: np.ndarray
+    gripper_poses: np.ndarray
+    fingerpad_distance_m: np.ndarray
+    planned_gripper_poses: np.ndarray
+    time_s: np.ndarray
+
+    @property
+    def frames(self) -> int:
+        """Number of recorded frames T."""
+        return int(self.object_particles.shape[0])
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """An episode that was not recorded, and why."""
+
+    index: int
+    reason: str
+
+
+def open_for_writing(
+    folder: Path, *, skill: str, seed: int, cell: str, particles_per_object: int, gripper_particles: int
+) -> h5py.File:
+    """Opens (creating or resuming) a dataset file; drops interrupted episode groups.
+
+    Raises:
+        DatasetError: An existing file was made with other settings.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / FILE_NAME
+    handle = h5py.File(path, "a")
+    wanted = {
+        "format_version": FORMAT_VERSION,
+        "skill": skill,
+        "seed": seed,
+        "cell": cell,
+        "particles_per_object": particles_per_object,
+        "gripper_particles": gripper_particles,
+    }
+    if "format_version" in handle.attrs:
+        for key, value in wanted.items():
+            found = handle.attrs.get(key)
+            found = found.decode() if isinstance(found, bytes) else found
+            if found != value:
+                handle.close()
+                raise DatasetError(
+                    f"{path}: was collected with {key}={found!r}, not {value!r}; use another --out"
+                )
+    else:
+        handle.attrs.update(wanted)
+    for name in list(handle.keys()):
+        if not handle[name].attrs.get("complete", False):
+            del handle[name]
+    return handle
+
+
+def completed_indices(handle: h5py.File) -> set[int]:
+    """Indices of episodes already written completely (recorded or skipped)."""
+    return {int(group.attrs["index"]) for group in handle.values() if group.attrs.get("complete", False)}
+
+
+def write_episode(handle: h5py.File, record: dict) -> None:
+    """Writes one episode (``record`` from the collector) and marks it complete last."""
+    group = handle.create_group(f"ep_{record['index']:06d}")
+    for key in ("index", "status", "reason", "cell_seed", "shelf_width_m"):
+        group.attrs[key] = record[key]
+    for key in ("execution_state", "traceback"):
+        if key in record:
+            group.attrs[key] = record[key]
+    group.attrs["parameter_names"] = list(record["parameter_names"])
+    group.attrs["parameters"] = np.asarray(record["parameters"], dtype=np.float64)
+    if record["status"] == "ok":
+        group.attrs["labels"] = list(record["labels"])
+        for name in (*FRAME_DATASETS, *STATIC_DATASETS):
+            value = np.asarray(record[name])
+            group.create_dataset(
+                name, data=value.astype(np.float32) if value.dtype.kind == "f" else value, compression="gzip"
+            )
+    handle.flush()
+    group.attrs["complete"] = True
+    handle.flush()
+
+
+def _check_shapes(path: Path, name: str, group: h5py.Group) -> None:
+    for dataset, rank in {**FRAME_DATASETS, **STATIC_DATASETS}.items():
+        if dataset not in group:
+            raise DatasetError(f"{path}: {name}: missing dataset {dataset!r}")
+        if group[dataset].ndim != rank:
+            raise DatasetError(
+                f"{path}: {name}/{dataset}: expected {rank} dimensions, found {group[dataset].ndim}"
+            )
+    frames = group["object_particles"].shape[0]
+    for dataset in FRAME_DATASETS:
+        if group[dataset].shape[0] != frames:
+            raise DatasetError(
+                f"{path}: {name}/{dataset}: {group[dataset].shape[0]} frames, object_particles has {frames}"
+            )
+    objects = group["object_particles"].shape[1]
+    if group["object_poses"].shape[1] != objects or group["object_sizes"].shape[0] != objects:
+        raise DatasetError(f"{path}: {name}: object count differs between datasets")
+    if len(group.attrs["labels"]) != frames:
+        raise DatasetError(f"{path}: {name}: {len(group.attrs['labels'])} labels for {frames} frames")
+    if frames < 2:
+        raise DatasetError(f"{path}: {name}: fewer than 2 frames")
+
+
+def load_dataset(folder: str | Path, split: Split | None = None) -> tuple[dict, list[Episode], list[Skipped]]:
+    """Loads and validates a dataset folder.
+
+    Args:
+        folder: The folder ``executive collect --out`` wrote.
+        split: Only episodes of this split (all when None).
+
+    Returns:
+        (root attributes, recorded episodes sorted by index, skipped episodes).
+
+    Raises:
+        DatasetError: Missing, corrupt, wrong-version or inconsistent file (one clear line).
+    """
+    path = Path(folder) / FILE_NAME
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as error:
+        raise DatasetError(f"{path}: not a readable HDF5 file ({error})") from None
+    with handle:
+        version = handle.attrs.get("format_version")
+        if version is None:
+            raise DatasetError(f"{path}: no format_version attribute: not a dynamics dataset")
+        if int(version) != FORMAT_VERSION:
+            raise DatasetError(f"{path}: format_version {int(version)}, this build reads {FORMAT_VERSION}")
+        attributes = {
+            key: (value.decode() if isinstance(value, bytes) else value)
+            for key, value in handle.attrs.items()
+        }
+        episodes, skipped = [], []
+        for name in sorted(handle.keys()):
+            group = handle[name]
+            if not group.attrs.get("complete", False):
+                continue
+            index = int(group.attrs["index"])
+            if split is not None and split_of(index) != split:
+                continue
+            if group.attrs["status"] != "ok":
+                skipped.append(Skipped(index=index, reason=str(group.attrs["reason"])))
+                continue
+            try:
+                _check_shapes(path, name, group)
+                arrays = {dataset: group[dataset][()] for dataset in (*FRAME_DATASETS, *STATIC_DATASETS)}
+            except (KeyError, OSError, ValueError) as error:
+                raise DatasetError(f"{path}: {name}: unreadable ({error})") from None
+            episodes.append(
+                Episode(
+                    index=index,
+                    cell_seed=int(group.attrs["cell_seed"]),
+                    shelf_width_m=float(group.attrs["shelf_width_m"]),
+                    parameter_names=tuple(str(n) for n in group.attrs["parameter_names"]),
+                    parameters=np.asarray(group.attrs["parameters"]),
+                    labels=tuple(str(label) for label in group.attrs["labels"]),
+                    **arrays,
+                )
+            )
+    return attributes, episodes, skipped
