@@ -1,0 +1,109 @@
+"""Particle graphs: batched radius edges with a neighbour cap (no per-sample Python loops).
+
+Nodes of one scene: the particles of the dynamic objects, of the static fixtures (table
+top, shelf parts) and of the gripper, each with a kind (:data:`DYNAMIC`, :data:`STATIC`,
+:data:`GRIPPER`), an object index and a validity flag (padding is invalid). Dynamic and
+gripper particles receive messages; static ones only send them (they are never predicted).
+
+Relations (edge types) and the radius that forms them:
+
+====================  ==================================  ==========================
+relation              receiver <- sender                  radius
+====================  ==================================  ==========================
+``INTRA_OBJECT``      dynamic <- dynamic, same object     ``object_radius_m``
+``INTER_OBJECT``      dynamic <- dynamic, other object    ``object_radius_m``
+``DYNAMIC_STATIC``    dynamic <- static                   ``object_radius_m``
+``GRIPPER_OBJECT``    dynamic <- gripper                  ``gripper_radius_m``
+``OBJECT_GRIPPER``    gripper <- dynamic                  ``gripper_radius_m``
+====================  ==================================  ==========================
+
+Each receiver keeps at most ``max_neighbours`` senders, the nearest. Dense (B, N, N)
+distances are computed once per batch; memory is B * N^2 floats (planning batches are
+chunked by the caller).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+DYNAMIC, STATIC, GRIPPER = 0, 1, 2
+INTRA_OBJECT, INTER_OBJECT, DYNAMIC_STATIC, GRIPPER_OBJECT, OBJECT_GRIPPER = range(5)
+RELATIONS = 5
+
+
+@dataclass(frozen=True)
+class EdgeSet:
+    """Edges of a batch of graphs, flattened.
+
+    Attributes:
+        batch: Shape (E,), which graph each edge belongs to.
+        receivers: Shape (E,), receiver node index within its graph.
+        senders: Shape (E,), sender node index within its graph.
+        relation: Shape (E,), relation type (see the module table).
+    """
+
+    batch: torch.Tensor
+    receivers: torch.Tensor
+    senders: torch.Tensor
+    relation: torch.Tensor
+
+
+def build_edges(
+    positions: torch.Tensor,
+    kind: torch.Tensor,
+    object_index: torch.Tensor,
+    valid: torch.Tensor,
+    *,
+    object_radius_m: float,
+    gripper_radius_m: float,
+    max_neighbours: int,
+    dynamic_static: bool = True,
+) -> EdgeSet:
+    """Radius edges of a batch of particle graphs.
+
+    Args:
+        positions: Shape (B, N, 3), metres.
+        kind: Shape (N,) or (B, N): DYNAMIC, STATIC or GRIPPER.
+        object_index: Shape (N,) or (B, N): the object each particle belongs to.
+        valid: Shape (B, N): False for padding.
+        object_radius_m: Radius of object-object and dynamic-static relations.
+        gripper_radius_m: Radius of gripper-object relations.
+        max_neighbours: Cap on senders per receiver.
+        dynamic_static: Form dynamic-static edges (RoboCraft does not).
+
+    Returns:
+        The flattened edges.
+    """
+    batch_size, nodes, _ = positions.shape
+    kind = kind.expand(batch_size, nodes)
+    object_index = object_index.expand(batch_size, nodes)
+    receiver_kind, sender_kind = kind[:, :, None], kind[:, None, :]
+    same_object = object_index[:, :, None] == object_index[:, None, :]
+
+    relation = torch.full((batch_size, nodes, nodes), -1, dtype=torch.long, device=positions.device)
+    dynamic_receiver = receiver_kind == DYNAMIC
+    relation = torch.where(dynamic_receiver & (sender_kind == DYNAMIC) & same_object, INTRA_OBJECT, relation)
+    relation = torch.where(dynamic_receiver & (sender_kind == DYNAMIC) & ~same_object, INTER_OBJECT, relation)
+    if dynamic_static:
+        relation = torch.where(dynamic_receiver & (sender_kind == STATIC), DYNAMIC_STATIC, relation)
+    relation = torch.where(dynamic_receiver & (sender_kind == GRIPPER), GRIPPER_OBJECT, relation)
+    relation = torch.where((receiver_kind == GRIPPER) & (sender_kind == DYNAMIC), OBJECT_GRIPPER, relation)
+
+    radius = torch.where(relation >= GRIPPER_OBJECT, gripper_radius_m, object_radius_m)
+    distance = torch.cdist(positions, positions)
+    eye = torch.eye(nodes, dtype=torch.bool, device=positions.device)[None]
+    allowed = (relation >= 0) & (distance <= radius) & valid[:, :, None] & valid[:, None, :] & ~eye
+    distance = torch.where(allowed, distance, torch.full_like(distance, float("inf")))
+    k = min(max_neighbours, nodes)
+    nearest, senders = torch.topk(distance, k, dim=-1, largest=False)  # (B, N, k)
+    keep = torch.isfinite(nearest)
+    batch_index, receiver_index, slot = keep.nonzero(as_tuple=True)
+    sender_index = senders[batch_index, receiver_index, slot]
+    return EdgeSet(
+        batch=batch_index,
+        receivers=receiver_index,
+        senders=sender_index,
+        relation=relation[batch_index, receiver_index, sender_index],
+    )

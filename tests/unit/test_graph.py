@@ -1,0 +1,74 @@
+"""Edge construction: thresholds per relation, static senders only, the neighbour cap."""
+
+import torch
+
+from models.graph import (
+    DYNAMIC,
+    DYNAMIC_STATIC,
+    GRIPPER,
+    GRIPPER_OBJECT,
+    INTER_OBJECT,
+    INTRA_OBJECT,
+    OBJECT_GRIPPER,
+    STATIC,
+    build_edges,
+)
+
+
+def _scene():
+    # Nodes: 0,1 object A; 2 object B; 3 static; 4 gripper. All on the x axis.
+    positions = torch.tensor([[[0.00, 0, 0], [0.05, 0, 0], [0.09, 0, 0], [0.12, 0, 0], [0.20, 0, 0]]])
+    kind = torch.tensor([DYNAMIC, DYNAMIC, DYNAMIC, STATIC, GRIPPER])
+    objects = torch.tensor([0, 0, 1, 2, -1])
+    valid = torch.ones(1, 5, dtype=torch.bool)
+    return positions, kind, objects, valid
+
+
+def _edges(edges):
+    return {(int(r), int(s), int(t)) for r, s, t in zip(edges.receivers, edges.senders, edges.relation)}
+
+
+def test_relations_and_radii():
+    edges = _edges(build_edges(*_scene(), object_radius_m=0.06, gripper_radius_m=0.12, max_neighbours=10))
+    assert (0, 1, INTRA_OBJECT) in edges and (1, 0, INTRA_OBJECT) in edges
+    assert (1, 2, INTER_OBJECT) in edges and (2, 1, INTER_OBJECT) in edges
+    assert (0, 2, INTER_OBJECT) not in edges  # 9 cm > 6 cm
+    assert (2, 3, DYNAMIC_STATIC) in edges
+    assert all(receiver != 3 for receiver, _, _ in edges)  # static particles are never receivers
+    assert (2, 4, GRIPPER_OBJECT) in edges and (4, 2, OBJECT_GRIPPER) in edges  # 11 cm < 12 cm
+    assert (1, 4, GRIPPER_OBJECT) not in edges  # 15 cm
+    assert all(r != s for r, s, _ in edges)
+
+
+def test_robocraft_has_no_dynamic_static_edges():
+    edges = _edges(
+        build_edges(
+            *_scene(), object_radius_m=0.06, gripper_radius_m=0.12, max_neighbours=10, dynamic_static=False
+        )
+    )
+    assert not any(t == DYNAMIC_STATIC for _, _, t in edges)
+
+
+def test_neighbour_cap_keeps_the_nearest():
+    positions, kind, objects, valid = _scene()
+    edges = build_edges(
+        positions, kind, objects, valid, object_radius_m=1.0, gripper_radius_m=1.0, max_neighbours=1
+    )
+    per_receiver = {}
+    for receiver, sender in zip(edges.receivers.tolist(), edges.senders.tolist()):
+        per_receiver.setdefault(receiver, []).append(sender)
+    assert all(len(senders) == 1 for senders in per_receiver.values())
+    assert per_receiver[2] == [3]  # the static particle 3 cm away is nearer than particle 1
+
+
+def test_padding_forms_no_edges_and_batches_stay_apart():
+    positions, kind, objects, valid = _scene()
+    positions = positions.repeat(2, 1, 1)
+    valid = valid.repeat(2, 1)
+    valid[1, 1] = False
+    edges = build_edges(
+        positions, kind, objects, valid, object_radius_m=0.06, gripper_radius_m=0.12, max_neighbours=10
+    )
+    second = {(int(r), int(s)) for b, r, s in zip(edges.batch, edges.receivers, edges.senders) if b == 1}
+    assert all(1 not in pair for pair in second)
+    assert len(second) < sum(1 for b in edges.batch if b == 0)
