@@ -1,0 +1,76 @@
+"""Evaluating dynamics models the way Table 1 does: rollouts through a skill's key poses.
+
+For each test episode the model starts from the recorded scene at frame 0 and predicts
+frame k+1 from its own prediction at frame k and the gripper's planned motion (the gripper
+placed at its commanded poses, as in training), through every recorded key pose. The
+skill's outcome is the last frame; MSE, EMD and Chamfer distance compare it with the
+recorded one over the real objects' particles. Models are compared by a paired bootstrap of
+the per-episode differences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from models.dynamics_data import Episode
+from models.metrics import chamfer_mm, emd_mm, mse_mm2
+from models.training import MAX_FIXTURES, MAX_OBJECTS
+from models.transitions import collate, episode_transitions
+
+
+@dataclass(frozen=True)
+class EpisodeErrors:
+    """Prediction errors of one episode's outcome."""
+
+    index: int
+    mse_mm2: float
+    emd_mm: float
+    cd_mm: float
+
+
+def rollout(model: torch.nn.Module, episode: Episode) -> np.ndarray:
+    """Predicted object particles (T, M, P, 3) through all of the episode's key poses."""
+    transitions = episode_transitions(episode)
+    objects = len(episode.object_sizes)
+    current = episode.object_particles[0].astype(np.float32)
+    predicted = [current]
+    with torch.no_grad():
+        for transition in transitions:
+            step = dict(transition)
+            step["object_particles"] = current
+            step["object_offsets"] = current - current.mean(axis=1, keepdims=True)
+            step["object_next"] = current  # unused by the model
+            batch = collate([step], MAX_OBJECTS, MAX_FIXTURES)
+            next_objects, _ = model(batch)
+            current = next_objects[0, :objects].numpy()
+            predicted.append(current)
+    return np.stack(predicted)
+
+
+def episode_errors(model: torch.nn.Module, episode: Episode) -> EpisodeErrors:
+    """Errors of the rollout's last frame against the recorded one."""
+    predicted = rollout(model, episode)[-1].reshape(-1, 3)
+    true = episode.object_particles[-1].reshape(-1, 3)
+    return EpisodeErrors(index=episode.index, mse_mm2=mse_mm2(predicted, true), emd_mm=emd_mm(predicted, true), cd_mm=chamfer_mm(predicted, true))
+
+
+def summarise(errors: list[EpisodeErrors]) -> dict:
+    """Mean and standard deviation of each metric over the episodes (the JSON contract)."""
+    summary = {}
+    for key in ("mse_mm2", "emd_mm", "cd_mm"):
+        values = np.array([getattr(e, key) for e in errors])
+        summary[key] = {"mean": float(values.mean()), "std": float(values.std())}
+    summary["episodes"] = len(errors)
+    return summary
+
+
+def paired_bootstrap(first: np.ndarray, second: np.ndarray, *, samples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """Mean of ``first - second`` over paired episodes with a 95 % bootstrap interval."""
+    differences = np.asarray(first) - np.asarray(second)
+    rng = np.random.default_rng(seed)
+    means = differences[rng.integers(0, len(differences), size=(samples, len(differences)))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return float(differences.mean()), float(low), float(high)

@@ -1,0 +1,206 @@
+"""The particle GNN (the paper's "Ours") and its RoboCraft ablation.
+
+Nodes are particles of the dynamic objects, the static fixtures and the gripper (see
+:mod:`models.graph`). Node features: kind (one-hot), offset from the object's centre,
+planned gripper motion (gripper nodes), whether the particle belongs to the item, and a
+constant gravity feature. Edge features: relative position and distance (in units of the
+relation's radius) and the relation type. Encoders, ``propagation_steps`` rounds of message
+passing (edge MLP on [edge, receiver, sender], node MLP on [node, sum of incoming edges],
+both residual), and a decoder of per-particle motion. Each object then moves by the
+least-squares rigid fit of its particles' predicted motion (``rigid_mode="kabsch"``) or
+their mean translation (``"mean"``).
+
+``variant="ours"`` uses dynamic-static edges and an auxiliary loss on the predicted gripper
+particles against where they really got to (a per-particle head on real gripper nodes, so
+it can learn; the released code's head pooled over no particles). ``variant="robocraft"``
+has neither.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from models.graph import DYNAMIC, GRIPPER, RELATIONS, STATIC, build_edges
+from models.rigid import rigidify
+from models.transitions import TransitionBatch
+
+NODE_FEATURES = 3 + 3 + 3 + 1 + 1
+EDGE_FEATURES = 3 + 1 + RELATIONS
+
+# Edge radii per primitive, from the paper's appendix (object / gripper-to-object, m).
+PAPER_RADII_M = {"sweep": (0.175, 0.175), "push": (0.10, 0.10), "transport": (0.15, 0.175)}
+
+
+@dataclass(frozen=True)
+class GNNConfig:
+    """Architecture of a particle GNN.
+
+    Attributes:
+        variant: ``ours`` or ``robocraft``.
+        hidden: Width of every MLP layer.
+        propagation_steps: Rounds of message passing.
+        object_radius_m: Radius of object-object and dynamic-static edges.
+        gripper_radius_m: Radius of gripper-object edges.
+        max_neighbours: Cap on senders per receiver.
+        rigid_mode: ``kabsch`` or ``mean``.
+        aux_weight: Weight of the auxiliary gripper loss (0 for RoboCraft).
+    """
+
+    variant: str = "ours"
+    hidden: int = 96
+    propagation_steps: int = 3
+    object_radius_m: float = 0.10
+    gripper_radius_m: float = 0.10
+    max_neighbours: int = 12
+    rigid_mode: str = "kabsch"
+    aux_weight: float = 0.1
+
+    def to_dict(self) -> dict:
+        """Plain dict for checkpoints."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """Scales computed from the training data (never hard-coded).
+
+    Attributes:
+        offset_std_m: Std of particle offsets from their object's centre.
+        motion_std_m: Std of a dynamic particle's displacement over one transition.
+        gripper_motion_std_m: Std of the gripper particles' planned displacement.
+    """
+
+    offset_std_m: float
+    motion_std_m: float
+    gripper_motion_std_m: float
+
+    @classmethod
+    def from_batch(cls, batch: TransitionBatch) -> Normalisation:
+        """Statistics over the valid objects of ``batch``."""
+        valid = batch.object_valid
+        offsets = batch.object_offsets[valid]
+        motion = (batch.object_next - batch.object_particles)[valid]
+        return cls(
+            offset_std_m=float(offsets.std().clamp_min(1e-4)),
+            motion_std_m=float(motion.std().clamp_min(1e-4)),
+            gripper_motion_std_m=float(batch.gripper_motion.std().clamp_min(1e-4)),
+        )
+
+
+def _mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, outputs))
+
+
+class ParticleGNN(nn.Module):
+    """Predicts the next particle positions of every dynamic object (and of the gripper).
+
+    Args:
+        config: Architecture.
+        normalisation: Training-data scales.
+    """
+
+    def __init__(self, config: GNNConfig, normalisation: Normalisation):
+        super().__init__()
+        self.config = config
+        self.normalisation = normalisation
+        hidden = config.hidden
+        self.node_encoder = _mlp(NODE_FEATURES, hidden, hidden)
+        self.edge_encoder = _mlp(EDGE_FEATURES, hidden, hidden)
+        self.edge_updates = nn.ModuleList([_mlp(3 * hidden, hidden, hidden) for _ in range(config.propagation_steps)])
+        self.node_updates = nn.ModuleList([_mlp(2 * hidden, hidden, hidden) for _ in range(config.propagation_steps)])
+        self.decoder = _mlp(hidden, hidden, 3)
+
+    def forward(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """Predicts one transition.
+
+        Args:
+            batch: B transitions with M objects of P particles, F fixtures, G gripper particles.
+
+        Returns:
+            (objects, gripper): predicted next positions, shapes (B, M, P, 3) and (B, G, 3);
+            each object moved rigidly.
+        """
+        config, scale = self.config, self.normalisation
+        b, m, p, _ = batch.object_particles.shape
+        f, g = batch.fixture_particles.shape[1], batch.gripper_particles.shape[1]
+        dtype, device = batch.object_particles.dtype, batch.object_particles.device
+
+        positions = torch.cat(
+            [batch.object_particles.reshape(b, m * p, 3), batch.fixture_particles.reshape(b, f * p, 3), batch.gripper_particles],
+            dim=1,
+        )
+        nodes = positions.shape[1]
+        kind = torch.cat(
+            [torch.full((m * p,), DYNAMIC), torch.full((f * p,), STATIC), torch.full((g,), GRIPPER)]
+        ).to(device)
+        object_index = torch.cat([torch.arange(m).repeat_interleave(p), m + torch.arange(f).repeat_interleave(p), torch.full((g,), -1)]).to(device)
+        valid = torch.cat(
+            [
+                batch.object_valid.repeat_interleave(p, dim=1),
+                (batch.fixture_particles.abs().sum(-1) > 0).reshape(b, f * p),
+                torch.ones(b, g, dtype=torch.bool, device=device),
+            ],
+            dim=1,
+        )
+
+        features = torch.zeros(b, nodes, NODE_FEATURES, dtype=dtype, device=device)
+        features[:, :, :3] = nn.functional.one_hot(kind, 3).to(dtype)
+        features[:, : m * p, 3:6] = batch.object_offsets.reshape(b, m * p, 3) / scale.offset_std_m
+        features[:, m * p + f * p :, 6:9] = batch.gripper_motion / scale.gripper_motion_std_m
+        features[:, : m * p, 9] = batch.object_is_item.repeat_interleave(p, dim=1).to(dtype)
+        features[:, :, 10] = -1.0  # gravity, along world -z
+        features = features * valid.unsqueeze(-1)
+
+        edges = build_edges(
+            positions,
+            kind,
+            object_index,
+            valid,
+            object_radius_m=config.object_radius_m,
+            gripper_radius_m=config.gripper_radius_m,
+            max_neighbours=config.max_neighbours,
+            dynamic_static=config.variant == "ours",
+        )
+        receivers = edges.batch * nodes + edges.receivers
+        senders = edges.batch * nodes + edges.senders
+        flat_positions = positions.reshape(b * nodes, 3)
+        radius = torch.where(edges.relation >= 3, config.gripper_radius_m, config.object_radius_m).to(dtype).unsqueeze(-1)
+        relative = (flat_positions[receivers] - flat_positions[senders]) / radius
+        edge_features = torch.cat(
+            [relative, relative.norm(dim=-1, keepdim=True), nn.functional.one_hot(edges.relation, RELATIONS).to(dtype)], dim=-1
+        )
+
+        node_latent = self.node_encoder(features.reshape(b * nodes, NODE_FEATURES))
+        edge_latent = self.edge_encoder(edge_features)
+        for edge_update, node_update in zip(self.edge_updates, self.node_updates):
+            edge_latent = edge_latent + edge_update(torch.cat([edge_latent, node_latent[receivers], node_latent[senders]], dim=-1))
+            incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
+            node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
+        motion = self.decoder(node_latent).reshape(b, nodes, 3) * scale.motion_std_m
+
+        predicted = positions + motion
+        objects = predicted[:, : m * p].reshape(b, m, p, 3)
+        # Rigid fits of real objects only: an all-zero padding object would make the SVD's
+        # gradient NaN, and NaN times a zero mask is still NaN.
+        valid_objects = batch.object_valid
+        rigid = rigidify(batch.object_particles[valid_objects], objects[valid_objects], mode=config.rigid_mode)
+        objects = batch.object_particles.clone()
+        objects[valid_objects] = rigid
+        gripper = predicted[:, m * p + f * p :]
+        return objects, gripper
+
+    def loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
+        """Training loss: particle MSE of the valid objects, plus the auxiliary gripper term."""
+        objects, gripper = self(batch)
+        valid = batch.object_valid
+        object_loss = ((objects - batch.object_next) ** 2)[valid].mean() / self.normalisation.motion_std_m**2
+        total = object_loss
+        parts = {"objects": float(object_loss.detach())}
+        if self.config.variant == "ours" and self.config.aux_weight > 0:
+            gripper_loss = ((gripper - batch.gripper_next) ** 2).mean() / self.normalisation.motion_std_m**2
+            total = total + self.config.aux_weight * gripper_loss
+            parts["gripper"] = float(gripper_loss.detach())
+        return total, parts

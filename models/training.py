@@ -1,0 +1,162 @@
+"""Training a dynamics model on a collected dataset, with early stopping on validation.
+
+Lifecycle: :func:`train` loads the train and validation splits, computes the normalisation
+from the training transitions, fits with Adam (learning rate reduced on plateau), stops
+early when validation stops improving or the time budget is spent, and writes a checkpoint
+holding the config, the normalisation, the weights and the run's figures.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from models.dynamics_data import load_dataset
+from models.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
+from models.transitions import TransitionBatch, collate, episode_transitions
+
+MAX_OBJECTS = 5  # 4 shelf objects and the item
+MAX_FIXTURES = 5  # table top, shelf board, two side walls, back wall
+
+
+class TrainingError(Exception):
+    """Training cannot run (no data, bad arguments); one line."""
+
+
+def load_transitions(data: str | Path, split: str) -> TransitionBatch:
+    """All transitions of one split as a single padded batch."""
+    _, episodes, _ = load_dataset(data, split)
+    transitions = [t for episode in episodes for t in episode_transitions(episode)]
+    if not transitions:
+        raise TrainingError(f"{data}: no {split} transitions")
+    return collate(transitions, MAX_OBJECTS, MAX_FIXTURES)
+
+
+def build_model(kind: str, skill: str, normalisation: Normalisation, **overrides) -> torch.nn.Module:
+    """A fresh model of ``kind`` (``ours``, ``robocraft``) for ``skill``."""
+    object_radius, gripper_radius = PAPER_RADII_M[skill]
+    if kind not in ("ours", "robocraft"):
+        raise TrainingError(f"unknown model {kind!r} (expected ours or robocraft)")
+    config = GNNConfig(
+        variant=kind,
+        object_radius_m=object_radius,
+        gripper_radius_m=gripper_radius,
+        aux_weight=0.1 if kind == "ours" else 0.0,
+        **overrides,
+    )
+    return ParticleGNN(config, normalisation)
+
+
+def evaluate_loss(model: torch.nn.Module, batch: TransitionBatch, batch_size: int) -> float:
+    """Mean loss over ``batch`` without gradients."""
+    model.eval()
+    losses = []
+    with torch.no_grad():
+        for start in range(0, len(batch), batch_size):
+            part = batch.select(slice(start, start + batch_size))
+            losses.append(float(model.loss(part)[0]) * len(part))
+    model.train()
+    return sum(losses) / len(batch)
+
+
+def train(
+    data: str | Path,
+    *,
+    skill: str,
+    kind: str,
+    out: str | Path,
+    epochs: int = 200,
+    batch_size: int = 8,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+    time_budget_s: float = 1800.0,
+    patience: int = 15,
+    max_steps: int | None = None,
+    progress: bool = True,
+    **overrides,
+) -> dict:
+    """Trains one model and writes its checkpoint to ``out``.
+
+    Returns:
+        The run's figures (also stored in the checkpoint): epochs, best validation loss,
+        training time, transitions used.
+    """
+    from tqdm import tqdm
+
+    torch.manual_seed(seed)
+    generator = np.random.default_rng(seed)
+    train_batch = load_transitions(data, "train")
+    try:
+        validation_batch = load_transitions(data, "validation")
+    except TrainingError:
+        validation_batch = train_batch  # tiny datasets (tests): validate on the training data
+    normalisation = Normalisation.from_batch(train_batch)
+    model = build_model(kind, skill, normalisation, **overrides)
+    optimiser = torch.optim.Adam(model.parameters(), lr=learning_rate)
+    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=5)
+    best, best_state, stale, steps, epoch = float("inf"), None, 0, 0, 0
+    started = time.perf_counter()
+    bar = tqdm(range(epochs), desc=f"train {kind} {skill}", unit="epoch", disable=not progress)
+    for epoch in bar:
+        order = generator.permutation(len(train_batch))
+        for start in range(0, len(order), batch_size):
+            loss, _ = model.loss(train_batch.select(torch.from_numpy(order[start : start + batch_size])))
+            optimiser.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            optimiser.step()
+            steps += 1
+            if max_steps is not None and steps >= max_steps:
+                break
+        validation = evaluate_loss(model, validation_batch, 32)
+        scheduler.step(validation)
+        if validation < best - 1e-6:
+            best, stale = validation, 0
+            best_state = {name: value.detach().clone() for name, value in model.state_dict().items()}
+        else:
+            stale += 1
+        bar.set_postfix(train=f"{float(loss):.4f}", validation=f"{validation:.4f}", best=f"{best:.4f}")
+        if stale >= patience or time.perf_counter() - started > time_budget_s or (max_steps is not None and steps >= max_steps):
+            break
+    bar.close()
+    figures = {
+        "skill": skill,
+        "model": kind,
+        "epochs": epoch + 1,
+        "steps": steps,
+        "best_validation_loss": best,
+        "train_time_s": round(time.perf_counter() - started, 1),
+        "train_transitions": len(train_batch),
+        "validation_transitions": len(validation_batch),
+        "seed": seed,
+        "data": str(data),
+    }
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(
+        {
+            "format": "stowing-dynamics-checkpoint/1",
+            "config": model.config.to_dict(),
+            "normalisation": normalisation.__dict__,
+            "state_dict": best_state or model.state_dict(),
+            "figures": figures,
+        },
+        out,
+    )
+    out.with_suffix(".json").write_text(json.dumps(figures, indent=2) + "\n")
+    return figures
+
+
+def load_model(path: str | Path) -> ParticleGNN:
+    """Loads a checkpoint written by :func:`train`."""
+    checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    if checkpoint.get("format") != "stowing-dynamics-checkpoint/1":
+        raise TrainingError(f"{path}: not a dynamics checkpoint of this project")
+    model = ParticleGNN(GNNConfig(**checkpoint["config"]), Normalisation(**checkpoint["normalisation"]))
+    model.load_state_dict(checkpoint["state_dict"])
+    model.eval()
+    return model
