@@ -287,6 +287,103 @@ def command_collect(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS
 
 
+DEFAULT_CHECKPOINT_DIR = Path("models/checkpoints")
+
+
+def command_train(args: argparse.Namespace) -> int:
+    from models.dynamics_data import DatasetError
+    from models.training import TrainingError, train
+
+    overrides = {
+        key: value
+        for key, value in (("hidden", args.hidden), ("particles_per_object", args.particles_per_object))
+        if value
+    }
+    try:
+        figures = train(
+            args.data,
+            skill=args.skill,
+            kind=args.model,
+            out=args.out,
+            epochs=args.epochs,
+            seed=args.seed,
+            time_budget_s=args.time_budget_s,
+            max_steps=args.max_steps,
+            **overrides,
+        )
+    except (DatasetError, TrainingError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(
+        f"{args.model} {args.skill}: {figures['epochs']} epochs ({figures['steps']} steps) in {figures['train_time_s']} s, "
+        f"best validation loss {figures['best_validation_loss']:.4f}; checkpoint {args.out}"
+    )
+    return EXIT_SUCCESS
+
+
+def command_eval_dynamics(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from models.dynamics_data import DatasetError, load_dataset
+    from models.evaluation import episode_errors, paired_bootstrap, static_errors, summarise
+    from models.training import TrainingError, load_model
+
+    if args.checkpoints:
+        checkpoints = {Path(path).stem: Path(path) for path in args.checkpoints}
+    else:
+        names = args.models.split(",")
+        checkpoints = {name: DEFAULT_CHECKPOINT_DIR / f"{args.skill}_{name}.pt" for name in names}
+    try:
+        _, episodes, _ = load_dataset(args.data, None if args.split == "all" else args.split)
+        models = {name: load_model(path) for name, path in checkpoints.items()}
+    except (DatasetError, TrainingError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not episodes:
+        print(f"error: {args.data}: no {args.split} episodes", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    errors = {"static (no motion)": [static_errors(episode) for episode in episodes]}
+    for name, model in models.items():
+        errors[name] = [episode_errors(model, episode) for episode in episodes]
+        print(f"evaluated {name} on {len(episodes)} episodes", file=sys.stderr)
+    summary = {name: summarise(values) for name, values in errors.items()}
+    print(
+        f'| {args.skill} | MSE mm^2 | MSE / 1000 (the paper\'s "MSE (mm)" column) | EMD mm | CD mm | episodes |'
+    )
+    print("|---|---|---|---|---|---|")
+    for name, row in summary.items():
+        mse, emd, cd = row["mse_mm2"], row["emd_mm"], row["cd_mm"]
+        print(
+            f"| {name} | {mse['mean']:.2f} ± {mse['std']:.2f} | {mse['mean'] / 1000:.4f} ± {mse['std'] / 1000:.4f} | "
+            f"{emd['mean']:.2f} ± {emd['std']:.2f} | {cd['mean']:.2f} ± {cd['std']:.2f} | {row['episodes']} |"
+        )
+    names = list(models)
+    comparisons = {}
+    for first in names:
+        for second in names:
+            if first < second:
+                a = np.array([e.mse_mm2 for e in errors[first]])
+                b = np.array([e.mse_mm2 for e in errors[second]])
+                mean, low, high = paired_bootstrap(a, b)
+                comparisons[f"{first} - {second}"] = {"mse_mm2_difference": mean, "ci95": [low, high]}
+                print(
+                    f"paired MSE difference {first} - {second}: {mean:.2f} mm^2, 95% CI [{low:.2f}, {high:.2f}]"
+                )
+    if args.json:
+        payload = {name: row for name, row in summary.items()}
+        payload["paired_bootstrap"] = comparisons
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+    if args.figure:
+        from models.figures import prediction_figure
+
+        prediction_figure(models, episodes[: args.figure_episodes], args.figure)
+        print(f"figure written to {args.figure}")
+    return EXIT_SUCCESS
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="executive", description="Behavior-tree task executive for robotic shelf stowing."
@@ -331,6 +428,34 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--particles-per-object", type=_positive_int, default=64)
     collect.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
     collect.set_defaults(handler=command_collect)
+
+    train = commands.add_parser("train", help="train a dynamics model on a collected dataset")
+    train.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    train.add_argument("--model", required=True, choices=["ours", "robocraft", "object"])
+    train.add_argument("--data", type=Path, required=True)
+    train.add_argument(
+        "--out", type=Path, required=True, help="checkpoint path (.pt); figures go beside it as .json"
+    )
+    train.add_argument("--epochs", type=_positive_int, default=200)
+    train.add_argument("--seed", type=_non_negative_int, default=0)
+    train.add_argument("--time-budget-s", type=float, default=1800.0)
+    train.add_argument("--max-steps", type=_positive_int, help="stop after this many optimiser steps")
+    train.add_argument("--hidden", type=_positive_int, help="MLP width (default 96)")
+    train.add_argument(
+        "--particles-per-object", type=_positive_int, help="use a prefix of the recorded particles"
+    )
+    train.set_defaults(handler=command_train)
+
+    evaluate = commands.add_parser("eval-dynamics", help="Table 1: rollout errors of dynamics models")
+    evaluate.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    evaluate.add_argument("--data", type=Path, required=True)
+    evaluate.add_argument("--split", default="test", choices=["test", "validation", "train", "all"])
+    evaluate.add_argument("--models", default="ours,robocraft,object", help="shipped checkpoints by name")
+    evaluate.add_argument("checkpoints", nargs="*", help="checkpoint files (instead of --models)")
+    evaluate.add_argument("--json", type=Path)
+    evaluate.add_argument("--figure", type=Path, help="PNG comparing predicted and true particles")
+    evaluate.add_argument("--figure-episodes", type=_positive_int, default=3)
+    evaluate.set_defaults(handler=command_eval_dynamics)
     return parser
 
 

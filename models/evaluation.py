@@ -33,9 +33,10 @@ class EpisodeErrors:
 
 def rollout(model: torch.nn.Module, episode: Episode) -> np.ndarray:
     """Predicted object particles (T, M, P, 3) through all of the episode's key poses."""
-    transitions = episode_transitions(episode)
+    particles = getattr(model.config, "particles_per_object", None)
+    transitions = episode_transitions(episode, particles)
     objects = len(episode.object_sizes)
-    current = episode.object_particles[0].astype(np.float32)
+    current = transitions[0]["object_particles"].astype(np.float32)
     predicted = [current]
     with torch.no_grad():
         for transition in transitions:
@@ -52,9 +53,26 @@ def rollout(model: torch.nn.Module, episode: Episode) -> np.ndarray:
 
 def episode_errors(model: torch.nn.Module, episode: Episode) -> EpisodeErrors:
     """Errors of the rollout's last frame against the recorded one."""
-    predicted = rollout(model, episode)[-1].reshape(-1, 3)
-    true = episode.object_particles[-1].reshape(-1, 3)
-    return EpisodeErrors(index=episode.index, mse_mm2=mse_mm2(predicted, true), emd_mm=emd_mm(predicted, true), cd_mm=chamfer_mm(predicted, true))
+    predicted = rollout(model, episode)[-1]
+    true = episode.object_particles[-1][:, : predicted.shape[1]]
+    predicted, true = predicted.reshape(-1, 3), true.reshape(-1, 3)
+    return EpisodeErrors(
+        index=episode.index,
+        mse_mm2=mse_mm2(predicted, true),
+        emd_mm=emd_mm(predicted, true),
+        cd_mm=chamfer_mm(predicted, true),
+    )
+
+
+def static_errors(episode: Episode) -> EpisodeErrors:
+    """Errors of predicting no motion at all (a reference row, not a model)."""
+    predicted, true = episode.object_particles[0].reshape(-1, 3), episode.object_particles[-1].reshape(-1, 3)
+    return EpisodeErrors(
+        index=episode.index,
+        mse_mm2=mse_mm2(predicted, true),
+        emd_mm=emd_mm(predicted, true),
+        cd_mm=chamfer_mm(predicted, true),
+    )
 
 
 def summarise(errors: list[EpisodeErrors]) -> dict:
@@ -67,7 +85,9 @@ def summarise(errors: list[EpisodeErrors]) -> dict:
     return summary
 
 
-def paired_bootstrap(first: np.ndarray, second: np.ndarray, *, samples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+def paired_bootstrap(
+    first: np.ndarray, second: np.ndarray, *, samples: int = 10_000, seed: int = 0
+) -> tuple[float, float, float]:
     """Mean of ``first - second`` over paired episodes with a 95 % bootstrap interval."""
     differences = np.asarray(first) - np.asarray(second)
     rng = np.random.default_rng(seed)

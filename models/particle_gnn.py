@@ -39,7 +39,7 @@ class GNNConfig:
     """Architecture of a particle GNN.
 
     Attributes:
-        variant: ``ours`` or ``robocraft``.
+        variant: ``ours``, ``robocraft`` or ``object`` (the object-level baseline).
         hidden: Width of every MLP layer.
         propagation_steps: Rounds of message passing.
         object_radius_m: Radius of object-object and dynamic-static edges.
@@ -47,6 +47,8 @@ class GNNConfig:
         max_neighbours: Cap on senders per receiver.
         rigid_mode: ``kabsch`` or ``mean``.
         aux_weight: Weight of the auxiliary gripper loss (0 for RoboCraft).
+        particles_per_object: Particles used per object (a prefix of the recorded ones,
+            which are uniform samples, so any prefix is too); None uses all.
     """
 
     variant: str = "ours"
@@ -57,6 +59,7 @@ class GNNConfig:
     max_neighbours: int = 12
     rigid_mode: str = "kabsch"
     aux_weight: float = 0.1
+    particles_per_object: int | None = None
 
     def to_dict(self) -> dict:
         """Plain dict for checkpoints."""
@@ -91,7 +94,9 @@ class Normalisation:
 
 
 def _mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, outputs))
+    return nn.Sequential(
+        nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, outputs)
+    )
 
 
 class ParticleGNN(nn.Module):
@@ -109,8 +114,12 @@ class ParticleGNN(nn.Module):
         hidden = config.hidden
         self.node_encoder = _mlp(NODE_FEATURES, hidden, hidden)
         self.edge_encoder = _mlp(EDGE_FEATURES, hidden, hidden)
-        self.edge_updates = nn.ModuleList([_mlp(3 * hidden, hidden, hidden) for _ in range(config.propagation_steps)])
-        self.node_updates = nn.ModuleList([_mlp(2 * hidden, hidden, hidden) for _ in range(config.propagation_steps)])
+        self.edge_updates = nn.ModuleList(
+            [_mlp(3 * hidden, hidden, hidden) for _ in range(config.propagation_steps)]
+        )
+        self.node_updates = nn.ModuleList(
+            [_mlp(2 * hidden, hidden, hidden) for _ in range(config.propagation_steps)]
+        )
         self.decoder = _mlp(hidden, hidden, 3)
 
     def forward(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
@@ -129,14 +138,24 @@ class ParticleGNN(nn.Module):
         dtype, device = batch.object_particles.dtype, batch.object_particles.device
 
         positions = torch.cat(
-            [batch.object_particles.reshape(b, m * p, 3), batch.fixture_particles.reshape(b, f * p, 3), batch.gripper_particles],
+            [
+                batch.object_particles.reshape(b, m * p, 3),
+                batch.fixture_particles.reshape(b, f * p, 3),
+                batch.gripper_particles,
+            ],
             dim=1,
         )
         nodes = positions.shape[1]
         kind = torch.cat(
             [torch.full((m * p,), DYNAMIC), torch.full((f * p,), STATIC), torch.full((g,), GRIPPER)]
         ).to(device)
-        object_index = torch.cat([torch.arange(m).repeat_interleave(p), m + torch.arange(f).repeat_interleave(p), torch.full((g,), -1)]).to(device)
+        object_index = torch.cat(
+            [
+                torch.arange(m).repeat_interleave(p),
+                m + torch.arange(f).repeat_interleave(p),
+                torch.full((g,), -1),
+            ]
+        ).to(device)
         valid = torch.cat(
             [
                 batch.object_valid.repeat_interleave(p, dim=1),
@@ -167,16 +186,27 @@ class ParticleGNN(nn.Module):
         receivers = edges.batch * nodes + edges.receivers
         senders = edges.batch * nodes + edges.senders
         flat_positions = positions.reshape(b * nodes, 3)
-        radius = torch.where(edges.relation >= 3, config.gripper_radius_m, config.object_radius_m).to(dtype).unsqueeze(-1)
+        radius = (
+            torch.where(edges.relation >= 3, config.gripper_radius_m, config.object_radius_m)
+            .to(dtype)
+            .unsqueeze(-1)
+        )
         relative = (flat_positions[receivers] - flat_positions[senders]) / radius
         edge_features = torch.cat(
-            [relative, relative.norm(dim=-1, keepdim=True), nn.functional.one_hot(edges.relation, RELATIONS).to(dtype)], dim=-1
+            [
+                relative,
+                relative.norm(dim=-1, keepdim=True),
+                nn.functional.one_hot(edges.relation, RELATIONS).to(dtype),
+            ],
+            dim=-1,
         )
 
         node_latent = self.node_encoder(features.reshape(b * nodes, NODE_FEATURES))
         edge_latent = self.edge_encoder(edge_features)
         for edge_update, node_update in zip(self.edge_updates, self.node_updates):
-            edge_latent = edge_latent + edge_update(torch.cat([edge_latent, node_latent[receivers], node_latent[senders]], dim=-1))
+            edge_latent = edge_latent + edge_update(
+                torch.cat([edge_latent, node_latent[receivers], node_latent[senders]], dim=-1)
+            )
             incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
             node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
         motion = self.decoder(node_latent).reshape(b, nodes, 3) * scale.motion_std_m
@@ -186,7 +216,9 @@ class ParticleGNN(nn.Module):
         # Rigid fits of real objects only: an all-zero padding object would make the SVD's
         # gradient NaN, and NaN times a zero mask is still NaN.
         valid_objects = batch.object_valid
-        rigid = rigidify(batch.object_particles[valid_objects], objects[valid_objects], mode=config.rigid_mode)
+        rigid = rigidify(
+            batch.object_particles[valid_objects], objects[valid_objects], mode=config.rigid_mode
+        )
         objects = batch.object_particles.clone()
         objects[valid_objects] = rigid
         gripper = predicted[:, m * p + f * p :]

@@ -27,28 +27,42 @@ class TrainingError(Exception):
     """Training cannot run (no data, bad arguments); one line."""
 
 
-def load_transitions(data: str | Path, split: str) -> TransitionBatch:
-    """All transitions of one split as a single padded batch."""
+def load_transitions(
+    data: str | Path, split: str | None, particles_per_object: int | None = None
+) -> TransitionBatch:
+    """All transitions of one split (all episodes when None) as a single padded batch."""
     _, episodes, _ = load_dataset(data, split)
-    transitions = [t for episode in episodes for t in episode_transitions(episode)]
+    transitions = [t for episode in episodes for t in episode_transitions(episode, particles_per_object)]
     if not transitions:
         raise TrainingError(f"{data}: no {split} transitions")
     return collate(transitions, MAX_OBJECTS, MAX_FIXTURES)
 
 
+MODEL_KINDS = ("ours", "robocraft", "object")
+
+
+def model_from_config(config: GNNConfig, normalisation: Normalisation) -> torch.nn.Module:
+    """The model class a config describes."""
+    from models.object_gnn import ObjectGNN
+
+    return (
+        ObjectGNN(config, normalisation) if config.variant == "object" else ParticleGNN(config, normalisation)
+    )
+
+
 def build_model(kind: str, skill: str, normalisation: Normalisation, **overrides) -> torch.nn.Module:
-    """A fresh model of ``kind`` (``ours``, ``robocraft``) for ``skill``."""
+    """A fresh model of ``kind`` (``ours``, ``robocraft``, ``object``) for ``skill``."""
     object_radius, gripper_radius = PAPER_RADII_M[skill]
-    if kind not in ("ours", "robocraft"):
-        raise TrainingError(f"unknown model {kind!r} (expected ours or robocraft)")
+    if kind not in MODEL_KINDS:
+        raise TrainingError(f"unknown model {kind!r} (expected one of {', '.join(MODEL_KINDS)})")
     config = GNNConfig(
         variant=kind,
         object_radius_m=object_radius,
         gripper_radius_m=gripper_radius,
-        aux_weight=0.1 if kind == "ours" else 0.0,
+        aux_weight=0.1 if kind == "ours" else 0.0,  # RoboCraft and object-level: no auxiliary loss
         **overrides,
     )
-    return ParticleGNN(config, normalisation)
+    return model_from_config(config, normalisation)
 
 
 def evaluate_loss(model: torch.nn.Module, batch: TransitionBatch, batch_size: int) -> float:
@@ -89,13 +103,15 @@ def train(
 
     torch.manual_seed(seed)
     generator = np.random.default_rng(seed)
-    train_batch = load_transitions(data, "train")
+    particles = overrides.get("particles_per_object")
+    train_batch = load_transitions(data, "train", particles)
     try:
-        validation_batch = load_transitions(data, "validation")
+        validation_batch = load_transitions(data, "validation", particles)
     except TrainingError:
         validation_batch = train_batch  # tiny datasets (tests): validate on the training data
     normalisation = Normalisation.from_batch(train_batch)
     model = build_model(kind, skill, normalisation, **overrides)
+    # NB: the object model has no auxiliary head; its config keeps aux_weight 0.
     optimiser = torch.optim.Adam(model.parameters(), lr=learning_rate)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=5)
     best, best_state, stale, steps, epoch = float("inf"), None, 0, 0, 0
@@ -119,8 +135,14 @@ def train(
             best_state = {name: value.detach().clone() for name, value in model.state_dict().items()}
         else:
             stale += 1
-        bar.set_postfix(train=f"{float(loss):.4f}", validation=f"{validation:.4f}", best=f"{best:.4f}")
-        if stale >= patience or time.perf_counter() - started > time_budget_s or (max_steps is not None and steps >= max_steps):
+        bar.set_postfix(
+            train=f"{float(loss.detach()):.4f}", validation=f"{validation:.4f}", best=f"{best:.4f}"
+        )
+        if (
+            stale >= patience
+            or time.perf_counter() - started > time_budget_s
+            or (max_steps is not None and steps >= max_steps)
+        ):
             break
     bar.close()
     figures = {
@@ -151,12 +173,21 @@ def train(
     return figures
 
 
-def load_model(path: str | Path) -> ParticleGNN:
-    """Loads a checkpoint written by :func:`train`."""
-    checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    if checkpoint.get("format") != "stowing-dynamics-checkpoint/1":
+def load_model(path: str | Path) -> torch.nn.Module:
+    """Loads a checkpoint written by :func:`train`.
+
+    Raises:
+        TrainingError: Missing file or not one of this project's checkpoints.
+    """
+    if not Path(path).is_file():
+        raise TrainingError(f"{path}: checkpoint not found")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # noqa: BLE001 - any unpickling failure means an unusable file
+        raise TrainingError(f"{path}: not a readable checkpoint ({type(error).__name__})") from None
+    if not isinstance(checkpoint, dict) or checkpoint.get("format") != "stowing-dynamics-checkpoint/1":
         raise TrainingError(f"{path}: not a dynamics checkpoint of this project")
-    model = ParticleGNN(GNNConfig(**checkpoint["config"]), Normalisation(**checkpoint["normalisation"]))
+    model = model_from_config(GNNConfig(**checkpoint["config"]), Normalisation(**checkpoint["normalisation"]))
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
     return model

@@ -12,7 +12,7 @@ never counts in a loss or a metric.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -68,8 +68,17 @@ def move_gripper_particles(particles: np.ndarray, from_pose: np.ndarray, to_pose
     return local @ rotation_to.T + position_to
 
 
-def episode_transitions(episode: Episode) -> list[dict[str, np.ndarray]]:
-    """The transitions of one episode as arrays (unpadded)."""
+def episode_transitions(
+    episode: Episode, particles_per_object: int | None = None
+) -> list[dict[str, np.ndarray]]:
+    """The transitions of one episode as arrays (unpadded), optionally with fewer particles."""
+    if particles_per_object is not None:
+        keep = slice(0, particles_per_object)
+        episode = replace(
+            episode,
+            object_particles=episode.object_particles[:, :, keep],
+            fixture_particles=episode.fixture_particles[:, keep],
+        )
     transitions = []
     commanded = episode.gripper_poses[0]
     for k in range(episode.frames - 1):
@@ -119,7 +128,11 @@ def collate(transitions: list[dict[str, np.ndarray]], max_objects: int, max_fixt
         object_valid=torch.from_numpy(valid),
         object_is_item=torch.from_numpy(items),
         fixture_particles=padded("fixture_particles", max_fixtures, (particles, 3)),
-        gripper_particles=torch.from_numpy(np.stack([t["gripper_particles"] for t in transitions]).astype(np.float32)),
-        gripper_motion=torch.from_numpy(np.stack([t["gripper_motion"] for t in transitions]).astype(np.float32)),
+        gripper_particles=torch.from_numpy(
+            np.stack([t["gripper_particles"] for t in transitions]).astype(np.float32)
+        ),
+        gripper_motion=torch.from_numpy(
+            np.stack([t["gripper_motion"] for t in transitions]).astype(np.float32)
+        ),
         gripper_next=torch.from_numpy(np.stack([t["gripper_next"] for t in transitions]).astype(np.float32)),
     )

@@ -1,0 +1,64 @@
+"""Figures of dynamics predictions: true vs predicted particles, top and front views (PNG).
+
+Drawn with Pillow (already a dependency through robosuite): one row per episode, one pair
+of panels per model: the x-y (top) and y-z (front) projections of the last frame, true
+particles in grey, predicted in each object's colour.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from models.dynamics_data import Episode
+from models.evaluation import rollout
+
+PANEL_PX = 220
+COLOURS = [(220, 60, 50), (50, 120, 220), (60, 170, 70), (170, 90, 200), (230, 170, 30)]
+
+
+def _panel(true: np.ndarray, predicted: np.ndarray, axes: tuple[int, int], title: str) -> Image.Image:
+    image = Image.new("RGB", (PANEL_PX, PANEL_PX), "white")
+    draw = ImageDraw.Draw(image)
+    both = np.concatenate([true.reshape(-1, 3), predicted.reshape(-1, 3)])[:, axes]
+    low, high = both.min(0), both.max(0)
+    span = max(float((high - low).max()), 1e-3) * 1.1
+    centre = (low + high) / 2
+
+    def pixel(point):
+        u, v = (point[list(axes)] - centre) / span
+        return PANEL_PX / 2 + u * PANEL_PX, PANEL_PX / 2 - v * PANEL_PX
+
+    for obj in true:
+        for point in obj:
+            x, y = pixel(point)
+            draw.point((x, y), fill=(170, 170, 170))
+    for index, obj in enumerate(predicted):
+        for point in obj:
+            x, y = pixel(point)
+            draw.ellipse((x - 1, y - 1, x + 1, y + 1), fill=COLOURS[index % len(COLOURS)])
+    draw.text((4, 4), title, fill="black")
+    return image
+
+
+def prediction_figure(models: dict, episodes: list[Episode], path: str | Path) -> None:
+    """Writes a PNG comparing each model's rollout outcome with the truth."""
+    rows = []
+    for episode in episodes:
+        panels = []
+        for name, model in models.items():
+            predicted = rollout(model, episode)[-1]
+            true = episode.object_particles[-1][:, : predicted.shape[1]]
+            panels.append(_panel(true, predicted, (0, 1), f"ep {episode.index} {name} top"))
+            panels.append(_panel(true, predicted, (1, 2), f"ep {episode.index} {name} front"))
+        row = Image.new("RGB", (PANEL_PX * len(panels), PANEL_PX), "white")
+        for index, panel in enumerate(panels):
+            row.paste(panel, (index * PANEL_PX, 0))
+        rows.append(row)
+    figure = Image.new("RGB", (rows[0].width, PANEL_PX * len(rows)), "white")
+    for index, row in enumerate(rows):
+        figure.paste(row, (0, index * PANEL_PX))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    figure.save(path)

@@ -1,0 +1,66 @@
+"""Collect a few episodes, train each model a few steps, evaluate: the whole dynamics path."""
+
+import json
+
+import pytest
+
+from tests.cli_helpers import run_executive
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "push"
+    result = run_executive(
+        "collect", "--skill", "push", "--episodes", "3", "--workers", "1", "--seed", "4", "--out", str(out)
+    )
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.mark.parametrize("model", ["ours", "robocraft", "object"])
+def test_train_then_evaluate(dataset, tmp_path, model):
+    checkpoint = tmp_path / f"push_{model}.pt"
+    trained = run_executive(
+        "train",
+        "--skill",
+        "push",
+        "--model",
+        model,
+        "--data",
+        str(dataset),
+        "--out",
+        str(checkpoint),
+        "--max-steps",
+        "3",
+        "--particles-per-object",
+        "16",
+    )
+    assert trained.returncode == 0, trained.stderr
+    figures = json.loads(checkpoint.with_suffix(".json").read_text())
+    assert figures["model"] == model and figures["steps"] == 3
+    report = tmp_path / "table.json"
+    evaluated = run_executive(
+        "eval-dynamics",
+        "--skill",
+        "push",
+        "--data",
+        str(dataset),
+        "--split",
+        "all",
+        str(checkpoint),
+        "--json",
+        str(report),
+    )
+    assert evaluated.returncode == 0, evaluated.stderr
+    table = json.loads(report.read_text())
+    row = table[f"push_{model}"]
+    assert row["episodes"] == 3 and set(row) == {"mse_mm2", "emd_mm", "cd_mm", "episodes"}
+    assert all(row[key]["mean"] >= 0 for key in ("mse_mm2", "emd_mm", "cd_mm"))
+    assert f"| push_{model} |" in evaluated.stdout
+
+
+def test_bad_checkpoint_is_a_clear_error(dataset, tmp_path):
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint")
+    result = run_executive("eval-dynamics", "--skill", "push", "--data", str(dataset), str(garbage))
+    assert result.returncode == 2 and "not a readable checkpoint" in result.stderr
