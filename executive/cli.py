@@ -287,7 +287,7 @@ def command_collect(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS
 
 
-DEFAULT_CHECKPOINT_DIR = Path("models/checkpoints")
+DEFAULT_CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
 
 
 def command_train(args: argparse.Namespace) -> int:
@@ -440,6 +440,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=_non_negative_int, default=0)
     train.add_argument("--time-budget-s", type=float, default=1800.0)
     train.add_argument("--max-steps", type=_positive_int, help="stop after this many optimiser steps")
+    train.add_argument(
+        "--max-episodes", type=_positive_int, help="train on the first N training episodes only"
+    )
     train.add_argument("--hidden", type=_positive_int, help="MLP width (default 96)")
     train.add_argument(
         "--particles-per-object", type=_positive_int, help="use a prefix of the recorded particles"

@@ -90,6 +90,7 @@ def train(
     time_budget_s: float = 1800.0,
     patience: int = 15,
     max_steps: int | None = None,
+    max_episodes: int | None = None,
     progress: bool = True,
     **overrides,
 ) -> dict:
@@ -104,7 +105,7 @@ def train(
     torch.manual_seed(seed)
     generator = np.random.default_rng(seed)
     particles = overrides.get("particles_per_object")
-    train_batch = load_transitions(data, "train", particles)
+    train_batch = load_transitions(data, "train", particles, max_episodes)
     try:
         validation_batch = load_transitions(data, "validation", particles)
     except TrainingError:
@@ -114,10 +115,11 @@ def train(
     # NB: the object model has no auxiliary head; its config keeps aux_weight 0.
     optimiser = torch.optim.Adam(model.parameters(), lr=learning_rate)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimiser, factor=0.5, patience=5)
-    best, best_state, stale, steps, epoch = float("inf"), None, 0, 0, 0
+    best, best_state, stale, steps, epochs_run = float("inf"), None, 0, 0, 0
     started = time.perf_counter()
     bar = tqdm(range(epochs), desc=f"train {kind} {skill}", unit="epoch", disable=not progress)
-    for epoch in bar:
+    for _ in bar:
+        epochs_run += 1
         order = generator.permutation(len(train_batch))
         for start in range(0, len(order), batch_size):
             loss, _ = model.loss(train_batch.select(torch.from_numpy(order[start : start + batch_size])))
@@ -148,11 +150,12 @@ def train(
     figures = {
         "skill": skill,
         "model": kind,
-        "epochs": epoch + 1,
+        "epochs": epochs_run,
         "steps": steps,
         "best_validation_loss": best,
         "train_time_s": round(time.perf_counter() - started, 1),
         "train_transitions": len(train_batch),
+        "max_train_episodes": max_episodes,
         "validation_transitions": len(validation_batch),
         "seed": seed,
         "data": str(data),

@@ -107,7 +107,6 @@ def collate(transitions: list[dict[str, np.ndarray]], max_objects: int, max_fixt
     """Pads and stacks transitions into a batch."""
     batch = len(transitions)
     particles = transitions[0]["object_particles"].shape[1]
-    gripper = transitions[0]["gripper_particles"].shape[0]
 
     def padded(name, count, shape):
         out = np.zeros((batch, count, *shape), dtype=np.float32)
