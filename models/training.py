@@ -28,10 +28,14 @@ class TrainingError(Exception):
 
 
 def load_transitions(
-    data: str | Path, split: str | None, particles_per_object: int | None = None
+    data: str | Path, split: str | None, particles_per_object: int | None = None, max_episodes: int | None = None
 ) -> TransitionBatch:
-    """All transitions of one split (all episodes when None) as a single padded batch."""
+    """All transitions of one split (all episodes when None) as a single padded batch.
+
+    ``max_episodes`` keeps the first episodes only (the training-set-size study).
+    """
     _, episodes, _ = load_dataset(data, split)
+    episodes = episodes[:max_episodes] if max_episodes else episodes
     transitions = [t for episode in episodes for t in episode_transitions(episode, particles_per_object)]
     if not transitions:
         raise TrainingError(f"{data}: no {split} transitions")
