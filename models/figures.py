@@ -1,8 +1,9 @@
 """Figures of dynamics predictions: true vs predicted particles, top and front views (PNG).
 
 Drawn with Pillow (already a dependency through robosuite): one row per episode, one pair
-of panels per model: the x-y (top) and y-z (front) projections of the last frame, true
-particles in grey, predicted in each object's colour.
+of panels per model: the top (x-y) and front (y-z) projections of the last frame over fixed
+windows of the cell, true particles as grey rings, predicted ones as dots in each object's
+colour.
 """
 
 from __future__ import annotations
@@ -19,22 +20,26 @@ PANEL_PX = 220
 COLOURS = [(220, 60, 50), (50, 120, 220), (60, 170, 70), (170, 90, 200), (230, 170, 30)]
 
 
+# Fixed world windows (m) so panels compare: top view x-y, front view y-z of the cell.
+WINDOWS = {(0, 1): ((-0.45, 0.35), (-0.35, 0.45)), (1, 2): ((-0.35, 0.45), (0.75, 1.55))}
+
+
 def _panel(true: np.ndarray, predicted: np.ndarray, axes: tuple[int, int], title: str) -> Image.Image:
     image = Image.new("RGB", (PANEL_PX, PANEL_PX), "white")
     draw = ImageDraw.Draw(image)
-    both = np.concatenate([true.reshape(-1, 3), predicted.reshape(-1, 3)])[:, axes]
-    low, high = both.min(0), both.max(0)
-    span = max(float((high - low).max()), 1e-3) * 1.1
-    centre = (low + high) / 2
+    (u_low, u_high), (v_low, v_high) = WINDOWS[axes]
 
     def pixel(point):
-        u, v = (point[list(axes)] - centre) / span
-        return PANEL_PX / 2 + u * PANEL_PX, PANEL_PX / 2 - v * PANEL_PX
+        # Top view: world +y to the left, +x up (as seen from above the robot); front: +y left.
+        u, v = point[axes[0]], point[axes[1]]
+        if axes == (0, 1):
+            return (v_high - v) / (v_high - v_low) * PANEL_PX, (u_high - u) / (u_high - u_low) * PANEL_PX
+        return (u_high - u) / (u_high - u_low) * PANEL_PX, (v_high - v) / (v_high - v_low) * PANEL_PX
 
     for obj in true:
         for point in obj:
             x, y = pixel(point)
-            draw.point((x, y), fill=(170, 170, 170))
+            draw.ellipse((x - 2, y - 2, x + 2, y + 2), outline=(150, 150, 150))
     for index, obj in enumerate(predicted):
         for point in obj:
             x, y = pixel(point)
