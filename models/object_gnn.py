@@ -13,9 +13,9 @@ centroid, so the loss and metrics are the same particle ones.
 from __future__ import annotations
 
 import torch
-from torch import nn
 
-from models.particle_gnn import GNNConfig, Normalisation, _mlp
+from models.message_passing import MessagePassingNetwork
+from models.particle_gnn import GNNConfig, Normalisation
 from models.transitions import TransitionBatch
 
 NODE_FEATURES = 3 + 6 + 1 + 3
@@ -41,7 +41,7 @@ def _moments(particles: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centre, covariance[..., index[0], index[1]]
 
 
-class ObjectGNN(nn.Module):
+class ObjectGNN(MessagePassingNetwork):
     """Object-level dynamics.
 
     Args:
@@ -51,19 +51,9 @@ class ObjectGNN(nn.Module):
     """
 
     def __init__(self, config: GNNConfig, normalisation: Normalisation):
-        super().__init__()
+        super().__init__(NODE_FEATURES, 4, config.hidden, config.propagation_steps, 6)
         self.config = config
         self.normalisation = normalisation
-        hidden = config.hidden
-        self.node_encoder = _mlp(NODE_FEATURES, hidden, hidden)
-        self.edge_encoder = _mlp(4, hidden, hidden)
-        self.edge_updates = nn.ModuleList(
-            [_mlp(3 * hidden, hidden, hidden) for _ in range(config.propagation_steps)]
-        )
-        self.node_updates = nn.ModuleList(
-            [_mlp(2 * hidden, hidden, hidden) for _ in range(config.propagation_steps)]
-        )
-        self.decoder = _mlp(hidden, hidden, 6)
 
     def forward(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicts one transition.
@@ -116,15 +106,11 @@ class ObjectGNN(nn.Module):
         receivers_flat, senders_flat = graph * nodes + receivers, graph * nodes + senders
         flat_centres = centres.reshape(b * nodes, 3)
         relative = (flat_centres[receivers_flat] - flat_centres[senders_flat]) / 0.1
-        edge_latent = self.edge_encoder(torch.cat([relative, relative.norm(dim=-1, keepdim=True)], dim=-1))
-        node_latent = self.node_encoder(features.reshape(b * nodes, NODE_FEATURES))
-        for edge_update, node_update in zip(self.edge_updates, self.node_updates):
-            edge_latent = edge_latent + edge_update(
-                torch.cat([edge_latent, node_latent[receivers_flat], node_latent[senders_flat]], dim=-1)
-            )
-            incoming = torch.zeros_like(node_latent).index_add_(0, receivers_flat, edge_latent)
-            node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
-        decoded = self.decoder(node_latent).reshape(b, nodes, 6)[:, :m]
+        edge_features = torch.cat([relative, relative.norm(dim=-1, keepdim=True)], dim=-1)
+        decoded = self.propagate(
+            features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers_flat, senders_flat
+        )
+        decoded = decoded.reshape(b, nodes, 6)[:, :m]
         translation = decoded[..., :3] * scale.motion_std_m
         rotation = axis_angle_to_matrix(decoded[..., 3:] * 0.1)
         offsets = batch.object_particles - object_centre.unsqueeze(-2)

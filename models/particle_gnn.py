@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from models.graph import DYNAMIC, GRIPPER, RELATIONS, STATIC, build_edges
+from models.message_passing import MessagePassingNetwork
 from models.rigid import rigidify
 from models.transitions import TransitionBatch
 
@@ -93,13 +94,7 @@ class Normalisation:
         )
 
 
-def _mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, outputs)
-    )
-
-
-class ParticleGNN(nn.Module):
+class ParticleGNN(MessagePassingNetwork):
     """Predicts the next particle positions of every dynamic object (and of the gripper).
 
     Args:
@@ -108,19 +103,9 @@ class ParticleGNN(nn.Module):
     """
 
     def __init__(self, config: GNNConfig, normalisation: Normalisation):
-        super().__init__()
+        super().__init__(NODE_FEATURES, EDGE_FEATURES, config.hidden, config.propagation_steps, 3)
         self.config = config
         self.normalisation = normalisation
-        hidden = config.hidden
-        self.node_encoder = _mlp(NODE_FEATURES, hidden, hidden)
-        self.edge_encoder = _mlp(EDGE_FEATURES, hidden, hidden)
-        self.edge_updates = nn.ModuleList(
-            [_mlp(3 * hidden, hidden, hidden) for _ in range(config.propagation_steps)]
-        )
-        self.node_updates = nn.ModuleList(
-            [_mlp(2 * hidden, hidden, hidden) for _ in range(config.propagation_steps)]
-        )
-        self.decoder = _mlp(hidden, hidden, 3)
 
     def forward(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicts one transition.
@@ -201,15 +186,10 @@ class ParticleGNN(nn.Module):
             dim=-1,
         )
 
-        node_latent = self.node_encoder(features.reshape(b * nodes, NODE_FEATURES))
-        edge_latent = self.edge_encoder(edge_features)
-        for edge_update, node_update in zip(self.edge_updates, self.node_updates):
-            edge_latent = edge_latent + edge_update(
-                torch.cat([edge_latent, node_latent[receivers], node_latent[senders]], dim=-1)
-            )
-            incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
-            node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
-        motion = self.decoder(node_latent).reshape(b, nodes, 3) * scale.motion_std_m
+        decoded = self.propagate(
+            features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers, senders
+        )
+        motion = decoded.reshape(b, nodes, 3) * scale.motion_std_m
 
         predicted = positions + motion
         objects = predicted[:, : m * p].reshape(b, m, p, 3)

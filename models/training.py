@@ -28,7 +28,10 @@ class TrainingError(Exception):
 
 
 def load_transitions(
-    data: str | Path, split: str | None, particles_per_object: int | None = None, max_episodes: int | None = None
+    data: str | Path,
+    split: str | None,
+    particles_per_object: int | None = None,
+    max_episodes: int | None = None,
 ) -> TransitionBatch:
     """All transitions of one split (all episodes when None) as a single padded batch.
 
