@@ -309,6 +309,7 @@ def command_train(args: argparse.Namespace) -> int:
             seed=args.seed,
             time_budget_s=args.time_budget_s,
             max_steps=args.max_steps,
+            max_episodes=args.max_episodes,
             **overrides,
         )
     except (DatasetError, TrainingError) as error:

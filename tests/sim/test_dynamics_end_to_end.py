@@ -59,6 +59,31 @@ def test_train_then_evaluate(dataset, tmp_path, model):
     assert f"| push_{model} |" in evaluated.stdout
 
 
+def test_max_episodes_limits_the_training_data(dataset, tmp_path):
+    # Regression: the CLI accepted --max-episodes but did not pass it on.
+    full, limited = tmp_path / "full.pt", tmp_path / "limited.pt"
+    for path, extra in ((full, []), (limited, ["--max-episodes", "1"])):
+        result = run_executive(
+            "train",
+            "--skill",
+            "push",
+            "--model",
+            "object",
+            "--data",
+            str(dataset),
+            "--out",
+            str(path),
+            "--max-steps",
+            "1",
+            *extra,
+        )
+        assert result.returncode == 0, result.stderr
+    full_figures = json.loads(full.with_suffix(".json").read_text())
+    limited_figures = json.loads(limited.with_suffix(".json").read_text())
+    assert limited_figures["max_train_episodes"] == 1
+    assert limited_figures["train_transitions"] < full_figures["train_transitions"]
+
+
 def test_bad_checkpoint_is_a_clear_error(dataset, tmp_path):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint")
