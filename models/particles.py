@@ -40,6 +40,12 @@ class SolidPart:
         extent["xyz".index(self.axis)] = float(self.length_m)
         return extent
 
+    def volume_m3(self) -> float:
+        """Volume of the part (m^3)."""
+        if self.shape == "box":
+            return float(np.prod(self.size_m))
+        return float(np.pi * float(self.radius_m) ** 2 * float(self.length_m))
+
     def contains(self, points_m: np.ndarray) -> np.ndarray:
         """Boolean mask, shape (N,), of which points (N, 3) lie inside the part."""
         local = np.asarray(points_m) - np.array(self.center_m)

@@ -62,12 +62,7 @@ class ObjectSpec:
 
     def mass_kg(self) -> float:
         """Mass from density and the parts' summed volume, as MuJoCo computes it."""
-        volume = 0.0
-        for part in self.parts:
-            if part.shape == "box":
-                volume += math.prod(part.size_m)
-            else:
-                volume += math.pi * part.radius_m**2 * part.length_m
+        volume = sum(part.volume_m3() for part in self.parts)
         return self.density_kg_m3 * volume
 
 
