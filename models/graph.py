@@ -17,9 +17,11 @@ relation              receiver <- sender                  radius
 ``OBJECT_GRIPPER``    gripper <- dynamic                  ``gripper_radius_m``
 ====================  ==================================  ==========================
 
-Each receiver keeps at most ``max_neighbours`` senders, the nearest. Dense (B, N, N)
-distances are computed once per batch; memory is B * N^2 floats (planning batches are
-chunked by the caller).
+Each receiver keeps at most ``max_neighbours`` senders *per relation*, the nearest. NB: one
+cap shared by all relations let a particle's own object's neighbours (a few cm away) crowd
+out every gripper and fixture sender (tens of cm away), so contact was rarely seen. Dense
+(B, N, N) distances are computed once per batch; memory is B * N^2 floats (planning
+batches are chunked by the caller).
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def build_edges(
         valid: Shape (B, N): False for padding.
         object_radius_m: Radius of object-object and dynamic-static relations.
         gripper_radius_m: Radius of gripper-object relations.
-        max_neighbours: Cap on senders per receiver.
+        max_neighbours: Cap on senders per receiver and relation.
         dynamic_static: Form dynamic-static edges (RoboCraft does not).
 
     Returns:
@@ -97,13 +99,12 @@ def build_edges(
     allowed = (relation >= 0) & (distance <= radius) & valid[:, :, None] & valid[:, None, :] & ~eye
     distance = torch.where(allowed, distance, torch.full_like(distance, float("inf")))
     k = min(max_neighbours, nodes)
-    nearest, senders = torch.topk(distance, k, dim=-1, largest=False)  # (B, N, k)
-    keep = torch.isfinite(nearest)
-    batch_index, receiver_index, slot = keep.nonzero(as_tuple=True)
-    sender_index = senders[batch_index, receiver_index, slot]
-    return EdgeSet(
-        batch=batch_index,
-        receivers=receiver_index,
-        senders=sender_index,
-        relation=relation[batch_index, receiver_index, sender_index],
-    )
+    pieces = []
+    for relation_type in range(RELATIONS):
+        of_type = torch.where(relation == relation_type, distance, torch.full_like(distance, float("inf")))
+        nearest, senders = torch.topk(of_type, k, dim=-1, largest=False)  # (B, N, k)
+        batch_index, receiver_index, slot = torch.isfinite(nearest).nonzero(as_tuple=True)
+        sender_index = senders[batch_index, receiver_index, slot]
+        pieces.append((batch_index, receiver_index, sender_index, torch.full_like(batch_index, relation_type)))
+    batch_index, receiver_index, sender_index, relation_index = (torch.cat(part) for part in zip(*pieces))
+    return EdgeSet(batch=batch_index, receivers=receiver_index, senders=sender_index, relation=relation_index)

@@ -3,7 +3,11 @@
 Subclasses build their graph and features; this base owns the MLPs (their attribute names
 are part of the checkpoint format) and one propagation routine: ``steps`` rounds of a
 residual edge update on [edge, receiver, sender] and a residual node update on [node, sum
-of incoming edges].
+of incoming edges]. With ``pooling``, each round ends with a residual update of every node
+that belongs to a group (a rigid object's particles) on [node, mean of its group]: the
+particles of one rigid object share one motion, so this gives every particle what its
+whole object senses (contact at one end, support at the other) in one hop instead of
+several (the hierarchical root particles of DPI-Net serve the same purpose).
 """
 
 from __future__ import annotations
@@ -30,16 +34,27 @@ class MessagePassingNetwork(nn.Module):
         outputs: Decoder output width per node.
     """
 
-    def __init__(self, node_features: int, edge_features: int, hidden: int, steps: int, outputs: int):
+    def __init__(
+        self, node_features: int, edge_features: int, hidden: int, steps: int, outputs: int, pooling: bool = False
+    ):
         super().__init__()
         self.node_encoder = mlp(node_features, hidden, hidden)
         self.edge_encoder = mlp(edge_features, hidden, hidden)
         self.edge_updates = nn.ModuleList([mlp(3 * hidden, hidden, hidden) for _ in range(steps)])
         self.node_updates = nn.ModuleList([mlp(2 * hidden, hidden, hidden) for _ in range(steps)])
         self.decoder = mlp(hidden, hidden, outputs)
+        self.group_updates = (
+            nn.ModuleList([mlp(2 * hidden, hidden, hidden) for _ in range(steps)]) if pooling else None
+        )
 
     def propagate(
-        self, nodes: torch.Tensor, edges: torch.Tensor, receivers: torch.Tensor, senders: torch.Tensor
+        self,
+        nodes: torch.Tensor,
+        edges: torch.Tensor,
+        receivers: torch.Tensor,
+        senders: torch.Tensor,
+        groups: torch.Tensor | None = None,
+        group_count: int = 0,
     ) -> torch.Tensor:
         """Decoded node outputs.
 
@@ -48,16 +63,31 @@ class MessagePassingNetwork(nn.Module):
             edges: Edge features (E, edge_features).
             receivers: Shape (E,), flat receiver index of each edge.
             senders: Shape (E,), flat sender index of each edge.
+            groups: Shape (V,), the group (0 .. group_count - 1) of each node, -1 for none;
+                used only by a network built with ``pooling``.
+            group_count: Number of groups.
 
         Returns:
             Shape (V, outputs).
         """
         node_latent = self.node_encoder(nodes)
         edge_latent = self.edge_encoder(edges)
-        for edge_update, node_update in zip(self.edge_updates, self.node_updates):
+        if self.group_updates is not None and groups is not None:
+            member = groups >= 0
+            member_index = member.nonzero(as_tuple=True)[0]
+            member_group = groups[member_index]
+            count = torch.zeros(group_count, 1, dtype=nodes.dtype, device=nodes.device)
+            count.index_add_(0, member_group, torch.ones_like(member_group, dtype=nodes.dtype).unsqueeze(-1))
+        for step, (edge_update, node_update) in enumerate(zip(self.edge_updates, self.node_updates)):
             edge_latent = edge_latent + edge_update(
                 torch.cat([edge_latent, node_latent[receivers], node_latent[senders]], dim=-1)
             )
             incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
             node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
+            if self.group_updates is not None and groups is not None:
+                members = node_latent[member_index]
+                pooled = torch.zeros(group_count, members.shape[-1], dtype=members.dtype, device=members.device)
+                pooled = pooled.index_add_(0, member_group, members) / count.clamp_min(1)
+                update = self.group_updates[step](torch.cat([members, pooled[member_group]], dim=-1))
+                node_latent = node_latent.index_add(0, member_index, update)
         return self.decoder(node_latent)

@@ -119,9 +119,12 @@ class ObjectGNN(MessagePassingNetwork):
         return objects, batch.gripper_particles + batch.gripper_motion
 
     def loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
-        """Particle MSE of the valid objects (no auxiliary term)."""
-        objects, _ = self(batch)
-        loss = ((objects - batch.object_next) ** 2)[
-            batch.object_valid
-        ].mean() / self.normalisation.motion_std_m**2
+        """One-step training loss (see :meth:`loss_from`)."""
+        return self.loss_from(batch, *self(batch))
+
+    def loss_from(
+        self, batch: TransitionBatch, objects: torch.Tensor, gripper: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Particle MSE of the valid objects (no auxiliary term); ``gripper`` is unused."""
+        loss = ((objects - batch.object_next) ** 2)[batch.object_valid].mean() / self.normalisation.motion_std_m**2
         return loss, {"objects": float(loss.detach())}

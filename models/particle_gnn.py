@@ -50,6 +50,8 @@ class GNNConfig:
         aux_weight: Weight of the auxiliary gripper loss (0 for RoboCraft).
         particles_per_object: Particles used per object (a prefix of the recorded ones,
             which are uniform samples, so any prefix is too); None uses all.
+        object_pooling: Pool each rigid object's particle latents every round (see
+            :mod:`models.message_passing`); False in checkpoints made before it existed.
     """
 
     variant: str = "ours"
@@ -61,6 +63,7 @@ class GNNConfig:
     rigid_mode: str = "kabsch"
     aux_weight: float = 0.1
     particles_per_object: int | None = None
+    object_pooling: bool = False
 
     def to_dict(self) -> dict:
         """Plain dict for checkpoints."""
@@ -103,7 +106,9 @@ class ParticleGNN(MessagePassingNetwork):
     """
 
     def __init__(self, config: GNNConfig, normalisation: Normalisation):
-        super().__init__(NODE_FEATURES, EDGE_FEATURES, config.hidden, config.propagation_steps, 3)
+        super().__init__(
+            NODE_FEATURES, EDGE_FEATURES, config.hidden, config.propagation_steps, 3, pooling=config.object_pooling
+        )
         self.config = config
         self.normalisation = normalisation
 
@@ -186,8 +191,14 @@ class ParticleGNN(MessagePassingNetwork):
             dim=-1,
         )
 
+        # Group of each node: its (graph, dynamic object) pair; fixtures and gripper: none.
+        groups = torch.where(
+            (kind == DYNAMIC)[None] & valid,
+            torch.arange(b, device=device)[:, None] * m + object_index.clamp_min(0)[None],
+            torch.full((b, nodes), -1, device=device),
+        ).reshape(-1)
         decoded = self.propagate(
-            features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers, senders
+            features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers, senders, groups, b * m
         )
         motion = decoded.reshape(b, nodes, 3) * scale.motion_std_m
 
@@ -205,8 +216,19 @@ class ParticleGNN(MessagePassingNetwork):
         return objects, gripper
 
     def loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
-        """Training loss: particle MSE of the valid objects, plus the auxiliary gripper term."""
-        objects, gripper = self(batch)
+        """One-step training loss (see :meth:`loss_from`)."""
+        return self.loss_from(batch, *self(batch))
+
+    def loss_from(
+        self, batch: TransitionBatch, objects: torch.Tensor, gripper: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Loss of a prediction: particle MSE of the valid objects plus the auxiliary term.
+
+        Args:
+            batch: The transitions predicted (targets ``object_next``, ``gripper_next``).
+            objects: Predicted objects, (B, M, P, 3).
+            gripper: Predicted gripper particles, (B, G, 3).
+        """
         valid = batch.object_valid
         object_loss = ((objects - batch.object_next) ** 2)[valid].mean() / self.normalisation.motion_std_m**2
         total = object_loss

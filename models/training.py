@@ -4,6 +4,14 @@ Lifecycle: :func:`train` loads the train and validation splits, computes the nor
 from the training transitions, fits with Adam (learning rate reduced on plateau), stops
 early when validation stops improving or the time budget is spent, and writes a checkpoint
 holding the config, the normalisation, the weights and the run's figures.
+
+Two training modes, the same for every model: ``rollout`` (the default) feeds each episode's
+own predictions forward through all of its key poses, as evaluation and planning do, and
+averages the loss over every predicted frame (gradients flow through the whole rollout);
+``one_step`` predicts every transition from the recorded scene. NB: one-step models were
+good for one transition and poor for the 5-14 of a skill, because their errors compound
+on inputs they never saw in training; validation, and so early stopping, uses the mode's
+own loss.
 """
 
 from __future__ import annotations
@@ -16,7 +24,10 @@ import numpy as np
 import torch
 
 from models.dynamics_data import load_dataset
+from models.gripper_layout import layouts_from_episodes
 from models.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
+from dataclasses import replace
+
 from models.transitions import TransitionBatch, collate, episode_transitions
 
 MAX_OBJECTS = 5  # 4 shelf objects and the item
@@ -27,22 +38,71 @@ class TrainingError(Exception):
     """Training cannot run (no data, bad arguments); one line."""
 
 
+def load_episode_transitions(
+    data: str | Path,
+    split: str | None,
+    particles_per_object: int | None = None,
+    max_episodes: int | None = None,
+) -> tuple[TransitionBatch, list[list[int]]]:
+    """All transitions of one split (all episodes when None) as one padded batch.
+
+    ``max_episodes`` keeps the first episodes only (the training-set-size study).
+
+    Returns:
+        The batch, and per episode the indices of its transitions in frame order.
+    """
+    _, episodes, _ = load_dataset(data, split)
+    episodes = episodes[:max_episodes] if max_episodes else episodes
+    transitions, index = [], []
+    for episode in episodes:
+        these = episode_transitions(episode, particles_per_object)
+        index.append(list(range(len(transitions), len(transitions) + len(these))))
+        transitions.extend(these)
+    if not transitions:
+        raise TrainingError(f"{data}: no {split} transitions")
+    return collate(transitions, MAX_OBJECTS, MAX_FIXTURES), [these for these in index if these]
+
+
 def load_transitions(
     data: str | Path,
     split: str | None,
     particles_per_object: int | None = None,
     max_episodes: int | None = None,
 ) -> TransitionBatch:
-    """All transitions of one split (all episodes when None) as a single padded batch.
+    """All transitions of one split as a single padded batch (see :func:`load_episode_transitions`)."""
+    return load_episode_transitions(data, split, particles_per_object, max_episodes)[0]
 
-    ``max_episodes`` keeps the first episodes only (the training-set-size study).
+
+def rollout_loss(
+    model: torch.nn.Module, batch: TransitionBatch, episodes: list[list[int]]
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Mean loss over every frame of ``episodes`` rolled out on the model's own predictions.
+
+    Args:
+        model: A dynamics model with ``loss_from``.
+        batch: Transitions (the targets and the gripper motion of every frame).
+        episodes: Per episode, its transition indices in ``batch`` in frame order.
     """
-    _, episodes, _ = load_dataset(data, split)
-    episodes = episodes[:max_episodes] if max_episodes else episodes
-    transitions = [t for episode in episodes for t in episode_transitions(episode, particles_per_object)]
-    if not transitions:
-        raise TrainingError(f"{data}: no {split} transitions")
-    return collate(transitions, MAX_OBJECTS, MAX_FIXTURES)
+    total, frames, current, active = 0.0, 0, None, []
+    for frame in range(max(len(these) for these in episodes)):
+        now_active = [number for number, these in enumerate(episodes) if len(these) > frame]
+        step = batch.select(torch.tensor([episodes[number][frame] for number in now_active]))
+        if current is not None:
+            position = {number: row for row, number in enumerate(active)}
+            current = current[torch.tensor([position[number] for number in now_active])]
+            centres = current.mean(dim=2, keepdim=True)
+            step = replace(
+                step,
+                object_particles=current,
+                object_offsets=(current - centres) * step.object_valid[:, :, None, None],
+            )
+        objects, gripper = model(step)
+        loss, _ = model.loss_from(step, objects, gripper)
+        total = total + loss * len(now_active)
+        frames += len(now_active)
+        current, active = objects, now_active
+    loss = total / frames
+    return loss, {"objects": float(loss.detach())}
 
 
 MODEL_KINDS = ("ours", "robocraft", "object")
@@ -62,26 +122,39 @@ def build_model(kind: str, skill: str, normalisation: Normalisation, **overrides
     object_radius, gripper_radius = PAPER_RADII_M[skill]
     if kind not in MODEL_KINDS:
         raise TrainingError(f"unknown model {kind!r} (expected one of {', '.join(MODEL_KINDS)})")
-    config = GNNConfig(
-        variant=kind,
-        object_radius_m=object_radius,
-        gripper_radius_m=gripper_radius,
-        aux_weight=0.1 if kind == "ours" else 0.0,  # RoboCraft and object-level: no auxiliary loss
-        **overrides,
-    )
+    settings = {
+        "variant": kind,
+        "object_radius_m": object_radius,
+        "gripper_radius_m": gripper_radius,
+        "aux_weight": 0.1 if kind == "ours" else 0.0,  # RoboCraft and object-level: no auxiliary loss
+        "object_pooling": kind != "object",  # the same for both particle models
+    }
+    config = GNNConfig(**{**settings, **overrides})
     return model_from_config(config, normalisation)
 
 
-def evaluate_loss(model: torch.nn.Module, batch: TransitionBatch, batch_size: int) -> float:
-    """Mean loss over ``batch`` without gradients."""
+def evaluate_loss(
+    model: torch.nn.Module, batch: TransitionBatch, episodes: list[list[int]], mode: str, batch_size: int
+) -> float:
+    """Mean loss over ``batch`` without gradients (``batch_size`` transitions or episodes at once)."""
     model.eval()
-    losses = []
+    losses, weights = [], []
     with torch.no_grad():
-        for start in range(0, len(batch), batch_size):
-            part = batch.select(slice(start, start + batch_size))
-            losses.append(float(model.loss(part)[0]) * len(part))
+        if mode == "rollout":
+            for start in range(0, len(episodes), batch_size):
+                part = episodes[start : start + batch_size]
+                losses.append(float(rollout_loss(model, batch, part)[0]))
+                weights.append(sum(len(these) for these in part))
+        else:
+            for start in range(0, len(batch), batch_size):
+                part = batch.select(slice(start, start + batch_size))
+                losses.append(float(model.loss(part)[0]))
+                weights.append(len(part))
     model.train()
-    return sum(losses) / len(batch)
+    return sum(loss * weight for loss, weight in zip(losses, weights)) / sum(weights)
+
+
+TRAINING_MODES = ("rollout", "one_step")
 
 
 def train(
@@ -98,6 +171,8 @@ def train(
     patience: int = 15,
     max_steps: int | None = None,
     max_episodes: int | None = None,
+    mode: str = "rollout",
+    episodes_per_batch: int = 4,
     progress: bool = True,
     **overrides,
 ) -> dict:
@@ -109,14 +184,19 @@ def train(
     """
     from tqdm import tqdm
 
+    if mode not in TRAINING_MODES:
+        raise TrainingError(f"unknown training mode {mode!r} (expected one of {', '.join(TRAINING_MODES)})")
     torch.manual_seed(seed)
     generator = np.random.default_rng(seed)
     particles = overrides.get("particles_per_object")
-    train_batch = load_transitions(data, "train", particles, max_episodes)
+    train_batch, train_episodes = load_episode_transitions(data, "train", particles, max_episodes)
+    recorded = load_dataset(data, "train")[1]
+    layouts = layouts_from_episodes(recorded[:max_episodes] if max_episodes else recorded)
     try:
-        validation_batch = load_transitions(data, "validation", particles)
+        validation_batch, validation_episodes = load_episode_transitions(data, "validation", particles)
     except TrainingError:
-        validation_batch = train_batch  # tiny datasets (tests): validate on the training data
+        # Tiny datasets (tests): validate on the training data.
+        validation_batch, validation_episodes = train_batch, train_episodes
     normalisation = Normalisation.from_batch(train_batch)
     model = build_model(kind, skill, normalisation, **overrides)
     # NB: the object model has no auxiliary head; its config keeps aux_weight 0.
@@ -127,9 +207,20 @@ def train(
     bar = tqdm(range(epochs), desc=f"train {kind} {skill}", unit="epoch", disable=not progress)
     for _ in bar:
         epochs_run += 1
-        order = generator.permutation(len(train_batch))
-        for start in range(0, len(order), batch_size):
-            loss, _ = model.loss(train_batch.select(torch.from_numpy(order[start : start + batch_size])))
+        if mode == "rollout":
+            order = generator.permutation(len(train_episodes))
+            groups = [
+                [train_episodes[number] for number in order[start : start + episodes_per_batch]]
+                for start in range(0, len(order), episodes_per_batch)
+            ]
+        else:
+            order = generator.permutation(len(train_batch))
+            groups = [order[start : start + batch_size] for start in range(0, len(order), batch_size)]
+        for group in groups:
+            if mode == "rollout":
+                loss, _ = rollout_loss(model, train_batch, group)
+            else:
+                loss, _ = model.loss(train_batch.select(torch.from_numpy(group)))
             optimiser.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -137,7 +228,7 @@ def train(
             steps += 1
             if max_steps is not None and steps >= max_steps:
                 break
-        validation = evaluate_loss(model, validation_batch, 32)
+        validation = evaluate_loss(model, validation_batch, validation_episodes, mode, 32)
         scheduler.step(validation)
         if validation < best - 1e-6:
             best, stale = validation, 0
@@ -163,6 +254,9 @@ def train(
         "train_time_s": round(time.perf_counter() - started, 1),
         "train_transitions": len(train_batch),
         "max_train_episodes": max_episodes,
+        "mode": mode,
+        "episodes_per_batch": episodes_per_batch if mode == "rollout" else None,
+        "batch_size": batch_size if mode == "one_step" else None,
         "validation_transitions": len(validation_batch),
         "seed": seed,
         "data": str(data),
@@ -175,6 +269,7 @@ def train(
             "config": model.config.to_dict(),
             "normalisation": normalisation.__dict__,
             "state_dict": best_state or model.state_dict(),
+            "gripper_layouts": {label: layout.tolist() for label, layout in layouts.items()},
             "figures": figures,
         },
         out,
@@ -200,4 +295,8 @@ def load_model(path: str | Path) -> torch.nn.Module:
     model = model_from_config(GNNConfig(**checkpoint["config"]), Normalisation(**checkpoint["normalisation"]))
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
+    model.gripper_layouts = {
+        label: torch.tensor(layout, dtype=torch.float32) for label, layout in checkpoint.get("gripper_layouts", {}).items()
+    }
+    model.figures = checkpoint.get("figures", {})
     return model

@@ -49,16 +49,22 @@ def test_robocraft_has_no_dynamic_static_edges():
     assert not any(t == DYNAMIC_STATIC for _, _, t in edges)
 
 
-def test_neighbour_cap_keeps_the_nearest():
+def test_neighbour_cap_keeps_the_nearest_per_relation():
     positions, kind, objects, valid = _scene()
     edges = build_edges(
         positions, kind, objects, valid, object_radius_m=1.0, gripper_radius_m=1.0, max_neighbours=1
     )
     per_receiver = {}
-    for receiver, sender in zip(edges.receivers.tolist(), edges.senders.tolist()):
-        per_receiver.setdefault(receiver, []).append(sender)
+    for receiver, sender, relation in zip(edges.receivers.tolist(), edges.senders.tolist(), edges.relation.tolist()):
+        per_receiver.setdefault((receiver, relation), []).append(sender)
     assert all(len(senders) == 1 for senders in per_receiver.values())
-    assert per_receiver[2] == [3]  # the static particle 3 cm away is nearer than particle 1
+    assert per_receiver[(0, INTRA_OBJECT)] == [1]
+    assert per_receiver[(2, DYNAMIC_STATIC)] == [3]
+    # Node 4 (gripper) has three dynamic senders in range; the cap keeps the nearest, 2.
+    assert per_receiver[(4, OBJECT_GRIPPER)] == [2]
+    # The gripper sender survives beside the much nearer same-object neighbour: caps are
+    # per relation, so contact edges are never crowded out.
+    assert per_receiver[(1, GRIPPER_OBJECT)] == [4]
 
 
 def test_padding_forms_no_edges_and_batches_stay_apart():

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The commands that produced the shipped checkpoints (see README.md here for the figures).
+# Usage: bash models/checkpoints/train_defaults.sh QUEUE   (QUEUE: transport | push_sweep | all)
+# Datasets first (not committed):
+#   executive collect --skill S --episodes 300 --workers 2 --seed 0 --out data/S/train
+#   executive collect --skill S --episodes 60 --workers 2 --seed 1 --out data/S/test
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+EXECUTIVE=${EXECUTIVE:-.venv/bin/executive}
+train() {  # skill model budget_s
+    "$EXECUTIVE" train --skill "$1" --model "$2" --data "data/$1/train" --out "models/checkpoints/$1_$2.pt" \
+        --particles-per-object 32 --hidden 64 --time-budget-s "$3" --seed 0
+}
+queue=${1:-all}
+if [[ $queue == transport || $queue == all ]]; then
+    for model in ours robocraft object; do train transport "$model" 900; done
+fi
+if [[ $queue == push_sweep || $queue == all ]]; then
+    for skill in push sweep; do for model in ours robocraft object; do train "$skill" "$model" 600; done; done
+fi
