@@ -287,6 +287,55 @@ def command_collect(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS
 
 
+def command_demo_record(args: argparse.Namespace) -> int:
+    from executive.demonstrations import RecordingError, record_demonstration, write_demonstration
+    from executive.runner import UnsupportedCellError, check_supported
+    from skills.parameter_spaces import ParameterError, ParameterSpace
+
+    try:
+        cell = load_cell(args.cell)
+        check_supported(cell)
+    except ConfigError as error:
+        _print_problems(error)
+        return EXIT_BAD_INPUT
+    except UnsupportedCellError as error:
+        print(f"error: {cell.path}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    steps = {step.skill: step for step in cell.config.skills}
+    chosen = [name for name in ("sweep", "push", "transport") if getattr(args, name) is not None]
+    if not chosen:
+        print("error: give the parameters of at least one skill (--sweep, --push, --transport)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    parameters = {}
+    for name in chosen:
+        if name not in steps:
+            print(f"error: {cell.path}: skill {name!r} is not a step of this cell", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        try:
+            parameters[name] = ParameterSpace.from_bounds(name, steps[name].bounds).parse(getattr(args, name))
+        except ParameterError as error:
+            print(f"error: --{name}: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    seed = cell.config.seed if args.seed is None else args.seed
+    try:
+        demonstration = record_demonstration(cell, seed, parameters)
+    except RecordingError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_TASK_FAILED
+    command = "executive demo record " + " ".join(
+        [str(args.cell), f"--seed {seed}"]
+        + [f'--{name} "{getattr(args, name)}"' for name in chosen]
+        + [f"--out {args.out}"]
+    )
+    try:
+        relative = cell.path.resolve().relative_to(Path(__file__).resolve().parents[1] / "cell_configs")
+    except ValueError:
+        relative = cell.path
+    write_demonstration(args.out, demonstration, cell=str(relative), command=command)
+    print(f"demonstration of {', '.join(chosen)} on {cell.config.cell_id} seed {seed}: {args.out}")
+    return EXIT_SUCCESS
+
+
 DEFAULT_CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
 
 
@@ -299,6 +348,8 @@ def command_train(args: argparse.Namespace) -> int:
         for key, value in (("hidden", args.hidden), ("particles_per_object", args.particles_per_object))
         if value
     }
+    if args.no_object_pooling:
+        overrides["object_pooling"] = False
     try:
         figures = train(
             args.data,
@@ -310,6 +361,7 @@ def command_train(args: argparse.Namespace) -> int:
             time_budget_s=args.time_budget_s,
             max_steps=args.max_steps,
             max_episodes=args.max_episodes,
+            mode=args.mode,
             **overrides,
         )
     except (DatasetError, TrainingError) as error:
@@ -430,6 +482,18 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
     collect.set_defaults(handler=command_collect)
 
+    demo = commands.add_parser("demo", help="record demonstrations")
+    demo_commands = demo.add_subparsers(dest="demo_command", required=True)
+    record = demo_commands.add_parser(
+        "record", help="execute skills with explicit parameters and save the keyframes as a demonstration"
+    )
+    record.add_argument("cell", type=Path)
+    record.add_argument("--seed", type=_non_negative_int, help="scene seed (default: the cell's)")
+    for name in ("sweep", "push", "transport"):
+        record.add_argument(f"--{name}", metavar="NAME=VALUE,...", help=f"{name} parameters (physical units)")
+    record.add_argument("--out", type=Path, required=True, help="demonstration file (.yaml)")
+    record.set_defaults(handler=command_demo_record)
+
     train = commands.add_parser("train", help="train a dynamics model on a collected dataset")
     train.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
     train.add_argument("--model", required=True, choices=["ours", "robocraft", "object"])
@@ -447,6 +511,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--hidden", type=_positive_int, help="MLP width (default 96)")
     train.add_argument(
         "--particles-per-object", type=_positive_int, help="use a prefix of the recorded particles"
+    )
+    train.add_argument(
+        "--mode",
+        choices=["rollout", "one_step"],
+        default="rollout",
+        help="train on rollouts through each episode's key poses (default) or on single transitions",
+    )
+    train.add_argument(
+        "--no-object-pooling", action="store_true", help="particle models: no per-object pooling (ablation)"
     )
     train.set_defaults(handler=command_train)
 
