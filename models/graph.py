@@ -108,3 +108,74 @@ def build_edges(
         pieces.append((batch_index, receiver_index, sender_index, torch.full_like(batch_index, relation_type)))
     batch_index, receiver_index, sender_index, relation_index = (torch.cat(part) for part in zip(*pieces))
     return EdgeSet(batch=batch_index, receivers=receiver_index, senders=sender_index, relation=relation_index)
+
+
+def _nearest(distance: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(batch, row, column) of the k nearest finite entries per row of (B, R, C) distances."""
+    k = min(k, distance.shape[-1])
+    if k == 0 or distance.shape[1] == 0:
+        empty = torch.zeros(0, dtype=torch.long, device=distance.device)
+        return empty, empty, empty
+    nearest, columns = torch.topk(distance, k, dim=-1, largest=False)
+    batch_index, row_index, slot = torch.isfinite(nearest).nonzero(as_tuple=True)
+    return batch_index, row_index, columns[batch_index, row_index, slot]
+
+
+def build_edges_blocked(
+    dynamic_m: torch.Tensor,
+    dynamic_object: torch.Tensor,
+    dynamic_valid: torch.Tensor,
+    static_m: torch.Tensor,
+    static_valid: torch.Tensor,
+    gripper_m: torch.Tensor,
+    *,
+    object_radius_m: float,
+    gripper_radius_m: float,
+    max_neighbours: int,
+    dynamic_static: bool = True,
+) -> EdgeSet:
+    """The edges :func:`build_edges` forms, for graphs whose nodes are ordered by kind.
+
+    Nodes are numbered dynamic (D), then static (S), then gripper (G). Distances are
+    computed only between kinds that can form a relation (never static receivers, never
+    static-static or gripper-gripper pairs), so this is the fast path for training and
+    planning; :func:`build_edges` is the reference it is tested against.
+
+    Args:
+        dynamic_m: (B, D, 3) dynamic particles.
+        dynamic_object: (D,) object index of each dynamic particle.
+        dynamic_valid: (B, D) bool.
+        static_m: (B, S, 3) static particles.
+        static_valid: (B, S) bool.
+        gripper_m: (B, G, 3) gripper particles (all valid).
+        object_radius_m, gripper_radius_m, max_neighbours, dynamic_static: As in
+            :func:`build_edges`.
+    """
+    d, s = dynamic_m.shape[1], static_m.shape[1]
+    inf = float("inf")
+    pieces = []
+
+    def add(block: tuple, receiver_offset: int, sender_offset: int, relation: int) -> None:
+        batch_index, receivers, senders = block
+        pieces.append(
+            (batch_index, receivers + receiver_offset, senders + sender_offset, torch.full_like(batch_index, relation))
+        )
+
+    distance = torch.cdist(dynamic_m, dynamic_m)
+    pair_valid = dynamic_valid[:, :, None] & dynamic_valid[:, None, :]
+    same = dynamic_object[:, None] == dynamic_object[None, :]
+    eye = torch.eye(d, dtype=torch.bool, device=dynamic_m.device)
+    close = (distance <= object_radius_m) & pair_valid & ~eye
+    add(_nearest(torch.where(close & same, distance, inf), max_neighbours), 0, 0, INTRA_OBJECT)
+    add(_nearest(torch.where(close & ~same, distance, inf), max_neighbours), 0, 0, INTER_OBJECT)
+    if dynamic_static and s:
+        distance = torch.cdist(dynamic_m, static_m)
+        close = (distance <= object_radius_m) & dynamic_valid[:, :, None] & static_valid[:, None, :]
+        add(_nearest(torch.where(close, distance, inf), max_neighbours), 0, d, DYNAMIC_STATIC)
+    distance = torch.cdist(dynamic_m, gripper_m)
+    close = (distance <= gripper_radius_m) & dynamic_valid[:, :, None]
+    add(_nearest(torch.where(close, distance, inf), max_neighbours), 0, d + s, GRIPPER_OBJECT)
+    transposed = torch.where(close, distance, inf).transpose(1, 2)
+    add(_nearest(transposed, max_neighbours), d + s, 0, OBJECT_GRIPPER)
+    batch_index, receivers, senders, relation = (torch.cat(part) for part in zip(*pieces))
+    return EdgeSet(batch=batch_index, receivers=receivers, senders=senders, relation=relation)

@@ -78,3 +78,34 @@ def test_padding_forms_no_edges_and_batches_stay_apart():
     second = {(int(r), int(s)) for b, r, s in zip(edges.batch, edges.receivers, edges.senders) if b == 1}
     assert all(1 not in pair for pair in second)
     assert len(second) < sum(1 for b in edges.batch if b == 0)
+
+
+def test_blocked_edges_equal_the_reference():
+    from models.graph import build_edges_blocked
+
+    generator = torch.Generator().manual_seed(0)
+    b, m, p, f, g = 3, 3, 6, 2, 5
+    dynamic = torch.rand(b, m * p, 3, generator=generator) * 0.3
+    static = torch.rand(b, f * p, 3, generator=generator) * 0.3
+    gripper = torch.rand(b, g, 3, generator=generator) * 0.3
+    dynamic_valid = torch.ones(b, m * p, dtype=torch.bool)
+    dynamic_valid[1, p:] = False  # a scene with one real object
+    static_valid = torch.ones(b, f * p, dtype=torch.bool)
+    static_valid[2, :p] = False
+    objects = torch.arange(m).repeat_interleave(p)
+    for dynamic_static in (True, False):
+        options = dict(object_radius_m=0.12, gripper_radius_m=0.15, max_neighbours=4, dynamic_static=dynamic_static)
+        reference = build_edges(
+            torch.cat([dynamic, static, gripper], 1),
+            torch.cat([torch.full((m * p,), DYNAMIC), torch.full((f * p,), STATIC), torch.full((g,), GRIPPER)]),
+            torch.cat([objects, m + torch.arange(f).repeat_interleave(p), torch.full((g,), -1)]),
+            torch.cat([dynamic_valid, static_valid, torch.ones(b, g, dtype=torch.bool)], 1),
+            **options,
+        )
+        fast = build_edges_blocked(dynamic, objects, dynamic_valid, static, static_valid, gripper, **options)
+
+        def as_set(edges):
+            return set(zip(edges.batch.tolist(), edges.receivers.tolist(), edges.senders.tolist(), edges.relation.tolist()))
+
+        assert len(as_set(reference)) > 50
+        assert as_set(fast) == as_set(reference)
