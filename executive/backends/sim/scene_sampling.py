@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from executive.backends.sim.textures import texture_key
 from executive.config.catalog import CatalogObject
 from executive.config.loading import LoadedCell
 from executive.config.schema import ObjectChoice
@@ -48,6 +49,10 @@ class ObjectSpec:
         friction: Sliding friction coefficient.
         rgba: Colour.
         upright_axis: Index of the object axis that is up when stowed upright.
+        texture_key: Which surface texture it wears (the perception database's key): the
+            catalog key, or per random-box slot its name and nominal (mid-range) size, so a
+            slot keeps its texture whatever size a seed draws.
+        texture_size_m: The nominal size its texture is drawn for.
     """
 
     name: str
@@ -59,6 +64,8 @@ class ObjectSpec:
     friction: float
     rgba: tuple[float, float, float, float]
     upright_axis: int
+    texture_key: str = ""
+    texture_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def mass_kg(self) -> float:
         """Mass from density and the parts' summed volume, as MuJoCo computes it."""
@@ -146,6 +153,8 @@ def _draw_spec(
             friction=entry.friction,
             rgba=tuple(entry.rgba),
             upright_axis=upright_axis,
+            texture_key=texture_key(choice.catalog, name, tuple(entry.size_m)),
+            texture_size_m=tuple(float(v) for v in entry.size_m),
         )
     box = choice.random_box
     assert box is not None
@@ -153,6 +162,7 @@ def _draw_spec(
     size = tuple(float(round(v, 6)) for v in low + unit_size * (high - low))
     density = box.density_kg_m3.min + unit_density * (box.density_kg_m3.max - box.density_kg_m3.min)
     colour = _random_box_colour(name)
+    nominal = tuple(float(round(v, 4)) for v in (low + high) / 2)
     return ObjectSpec(
         name=name,
         kind="random_box",
@@ -163,6 +173,8 @@ def _draw_spec(
         friction=box.friction,
         rgba=colour,
         upright_axis=upright_axis,
+        texture_key=texture_key("random_box", name, nominal),
+        texture_size_m=nominal,
     )
 
 

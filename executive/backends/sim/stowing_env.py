@@ -23,8 +23,10 @@ from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
 from robosuite.models.objects import CompositeObject
 from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.mjcf_utils import CustomMaterial
 
 from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample
+from executive.backends.sim.textures import GRID_LAYOUT, GRID_SIZE, texture_file
 from executive.config.schema import CameraConfig, CellConfig
 from skills.scene import matrix_to_quaternion, rotation_about
 
@@ -97,7 +99,20 @@ def _composite(spec: ObjectSpec, *, joints: str | None) -> CompositeObject:
             }
             geom_quats.append(list(matrix_to_quaternion(turn[part.axis])))
         geom_locations.append(list(part.center_m))
-    return CompositeObject(
+    # Every visual geom wears the object's own cube texture (for the perception pipeline's
+    # SIFT matching); white rgba so the texture shows its own colours. Visual only.
+    material = CustomMaterial(
+        texture=str(texture_file(spec.texture_key, tuple(spec.rgba[:3]), spec.texture_size_m)),
+        tex_name=f"{spec.name}_texture",
+        mat_name=f"{spec.name}_material",
+        tex_attrib={
+            "type": "cube",
+            "gridsize": f"{GRID_SIZE[0]} {GRID_SIZE[1]}",
+            "gridlayout": GRID_LAYOUT,
+        },
+        mat_attrib={"specular": "0.1", "shininess": "0.1"},
+    )
+    composite = CompositeObject(
         name=spec.name,
         total_size=[v / 2 for v in spec.size_m],
         geom_types=geom_types,
@@ -105,12 +120,15 @@ def _composite(spec: ObjectSpec, *, joints: str | None) -> CompositeObject:
         geom_locations=geom_locations,
         geom_quats=geom_quats,
         geom_names=[f"part{index}" for index in range(len(spec.parts))],
-        geom_rgbas=[list(spec.rgba)] * len(spec.parts),
+        geom_rgbas=[[1.0, 1.0, 1.0, 1.0]] * len(spec.parts),
+        geom_materials=[material.name] * len(spec.parts),
         geom_frictions=[[spec.friction, 0.005, 0.0001]] * len(spec.parts),
         density=spec.density_kg_m3,
         locations_relative_to_center=True,
         joints=joints,
     )
+    composite.append_material(material)
+    return composite
 
 
 def _shelf_fixture(config: CellConfig) -> tuple[CompositeObject, np.ndarray, np.ndarray]:
@@ -316,7 +334,6 @@ class StowingCellEnv(ManipulationEnv):
             model.geom_size[geom] = half
             model.geom_rbound[geom] = np.linalg.norm(half)
             model.geom_aabb[geom] = np.concatenate([np.zeros(3), half])
-            model.geom_rgba[geom] = spec.rgba if model.geom_contype[geom] == 0 else model.geom_rgba[geom]
         # NB: the mid-phase collision filter uses each body's bounding-volume hierarchy; a
         # stale one silently drops contacts with the grown part of a box (a push then passes
         # through the item). Both geoms of a box body are the same centred box.
