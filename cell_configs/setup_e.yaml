@@ -36,11 +36,13 @@ cameras:
     look_at_in_world_m: [-0.28, 0.05, 0.80]
     resolution_px: [320, 240]
     fov_y_deg: 45
+  # Facing the shelf's open front from low under the arm's home pose (the gripper hangs
+  # at x -0.13, z 0.95): every shelf object's front face is in view, none hides another's.
   - name: side
-    position_in_world_m: [-0.05, 0.40, 1.30]
-    look_at_in_world_m: [0.12, -0.05, 0.90]
-    resolution_px: [320, 240]
-    fov_y_deg: 50
+    position_in_world_m: [-0.20, -0.05, 0.86]
+    look_at_in_world_m: [0.06, -0.05, 0.935]
+    resolution_px: [640, 480]
+    fov_y_deg: 62
 skills:
   - skill: sweep
     bounds: {y_m: [-0.17, 0.17], h_m: [0.03, 0.10], d_m: [0.0, 0.25], theta_deg: [-30, 30]}

@@ -247,8 +247,24 @@ class TableItemConfig(StrictModel):
 # Cameras, skills, thresholds
 
 
+class CameraIntrinsics(StrictModel):
+    """Calibrated pinhole intrinsics (OpenCV convention: pixel centres at integers)."""
+
+    fx_px: PositiveFloat  # focal length along image x, px
+    fy_px: PositiveFloat  # focal length along image y, px
+    cx_px: FiniteFloat  # principal point x, px
+    cy_px: FiniteFloat  # principal point y, px
+
+
 class CameraConfig(StrictModel):
-    """A pinhole camera; calibration (intrinsics, distortion) is the perception issue's."""
+    """A pinhole camera and its calibration.
+
+    Extrinsics are the optical centre and the point it looks at (image up is world +z
+    projected, or world +x when looking straight down). Intrinsics default to an ideal
+    camera of ``fov_y_deg`` (square pixels, centred principal point), which is what the
+    simulator renders; a real camera gives its calibrated ``intrinsics`` and
+    ``distortion`` instead.
+    """
 
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
     position_in_world_m: Vector3
@@ -258,11 +274,26 @@ class CameraConfig(StrictModel):
         240,
     )  # width, height
     fov_y_deg: Annotated[float, Field(gt=5, lt=170)] = 60.0  # vertical field of view, deg
+    intrinsics: CameraIntrinsics | None = None  # calibrated intrinsics (overrides fov_y_deg), px
+    distortion: tuple[FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat, FiniteFloat] | None = (
+        None  # OpenCV k1, k2, p1, p2, k3 (unitless); None for none
+    )
 
     @model_validator(mode="after")
     def _distinct_points(self) -> CameraConfig:
         if math.dist(self.position_in_world_m, self.look_at_in_world_m) < 1e-3:
             raise ValueError("look_at_in_world_m must differ from position_in_world_m")
+        return self
+
+    @model_validator(mode="after")
+    def _principal_point_inside(self) -> CameraConfig:
+        if self.intrinsics is not None:
+            width, height = self.resolution_px
+            if not (0 <= self.intrinsics.cx_px < width and 0 <= self.intrinsics.cy_px < height):
+                raise ValueError(
+                    f"intrinsics: principal point ({self.intrinsics.cx_px}, {self.intrinsics.cy_px}) "
+                    f"lies outside the {width}x{height} image"
+                )
         return self
 
 
@@ -448,6 +479,20 @@ class CellConfig(StrictModel):
                     f"collection.shelf_object_count: must lie within {MIN_SHELF_OBJECTS}-{listed} "
                     f"(the listed shelf objects), got {count.min}-{count.max}"
                 )
+        return self
+
+    @model_validator(mode="after")
+    def _simulated_cameras_are_ideal(self) -> CellConfig:
+        # The simulator renders ideal pinhole images from fov_y_deg; a calibration it cannot
+        # render would make perception's camera model disagree with its own images.
+        if self.backend.kind == "sim":
+            for index, camera in enumerate(self.cameras):
+                for field_name in ("intrinsics", "distortion"):
+                    if getattr(camera, field_name) is not None:
+                        raise ValueError(
+                            f"cameras[{index}].{field_name}: the simulator renders ideal cameras "
+                            "from fov_y_deg; calibrated intrinsics/distortion are for real cameras"
+                        )
         return self
 
     @field_validator("cameras")
