@@ -385,6 +385,28 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS
 
 
+def command_perceive(args: argparse.Namespace) -> int:
+    from executive.perceive import command_perceive as perceive
+
+    try:
+        cell = load_cell(args.cell)
+    except ConfigError as error:
+        _print_problems(error)
+        return EXIT_BAD_INPUT
+    return perceive(cell, args.seed, args.save_images, args.json, args.db)
+
+
+def command_build_db(args: argparse.Namespace) -> int:
+    from executive.perceive import command_build_database
+
+    try:
+        cell = load_cell(args.cell)
+    except ConfigError as error:
+        _print_problems(error)
+        return EXIT_BAD_INPUT
+    return command_build_database(cell, args.out, " ".join(["executive", *sys.argv[1:]]))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="executive", description="Behavior-tree task executive for robotic shelf stowing."
@@ -460,6 +482,30 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--figure", type=Path, help="PNG comparing predicted and true particles")
     evaluate.add_argument("--figure-episodes", type=_positive_int, default=3)
     evaluate.set_defaults(handler=command_eval_dynamics)
+
+    perception = commands.add_parser("perception", help="the vision pipeline's object database")
+    perception_commands = perception.add_subparsers(
+        dest="perception_command", required=True, metavar="COMMAND"
+    )
+    build_db = perception_commands.add_parser(
+        "build-db", help="render reference images of the cell's objects"
+    )
+    build_db.add_argument("cell", type=Path, metavar="CELL.yaml")
+    build_db.add_argument("--out", type=Path, default=Path("build/perception_db"), help="database folder")
+    build_db.set_defaults(handler=command_build_db)
+
+    perceive = commands.add_parser("perceive", help="estimate object poses from both cameras vs ground truth")
+    perceive.add_argument("cell", type=Path, metavar="CELL.yaml")
+    perceive.add_argument("--seed", type=_non_negative_int, help="scene seed (default: the cell's seed)")
+    perceive.add_argument("--save-images", type=Path, metavar="DIR", help="write annotated camera images")
+    perceive.add_argument("--json", type=Path, metavar="PATH", help="write the per-object report as JSON")
+    perceive.add_argument(
+        "--db",
+        type=Path,
+        default=Path("build/perception_db"),
+        help="object database (missing entries are rendered)",
+    )
+    perceive.set_defaults(handler=command_perceive)
     return parser
 
 

@@ -1,0 +1,81 @@
+"""Wiring the perception package to a cell: camera models, cell geometry, expected objects.
+
+The executive's Perceive step (and ``executive perceive``) use these to turn a cell file
+and its scene into the inputs :class:`perception.pipeline.PosePipeline` needs. The top
+camera looks for the table item's top face; the side camera for each shelf object's front
+face. Object sizes come from the scene's object list (what a warehouse system reports);
+poses come from the images only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from executive.config.schema import CameraConfig, CellConfig
+from perception.camera_model import Intrinsics, PinholeCamera
+from perception.pipeline import CellGeometry, ObjectView
+from skills.scene import ShelfGeometry
+
+TABLE_CAMERA = "top"  # the camera over the table: finds the item (x, y, yaw)
+SHELF_CAMERA = "side"  # the camera facing the shelf: finds the shelf objects (y, z, roll)
+
+
+def camera_model(config: CameraConfig) -> PinholeCamera:
+    """The calibrated pinhole model of a cell camera (intrinsics from fov unless given)."""
+    width, height = config.resolution_px
+    if config.intrinsics is None:
+        intrinsics = Intrinsics.from_fov(width, height, config.fov_y_deg)
+    else:
+        given = config.intrinsics
+        intrinsics = Intrinsics(given.fx_px, given.fy_px, given.cx_px, given.cy_px, width, height)
+    distortion = config.distortion or (0.0, 0.0, 0.0, 0.0, 0.0)
+    return PinholeCamera.from_look_at(
+        config.position_in_world_m, config.look_at_in_world_m, intrinsics, distortion
+    )
+
+
+def shelf_geometry(config: CellConfig) -> ShelfGeometry:
+    """The shelf's pose and inner volume from the cell file."""
+    shelf = config.shelf
+    return ShelfGeometry(
+        position_in_world_m=tuple(shelf.pose.position_in_world_m),
+        yaw_rad=math.radians(shelf.pose.yaw_deg),
+        width_m=shelf.width_m,
+        depth_m=shelf.depth_m,
+        inner_height_m=shelf.inner_height_m,
+    )
+
+
+def cell_geometry(config: CellConfig) -> CellGeometry:
+    """What lifting needs from the cell: the table top and the shelf."""
+    return CellGeometry(table_top_height_m=config.table.top_height_m, shelf=shelf_geometry(config))
+
+
+def object_views(
+    objects: list[tuple[str, str, str, tuple[float, float, float], int]],
+) -> dict[str, list[ObjectView]]:
+    """Which camera looks for which object, and for which face.
+
+    Args:
+        objects: ``(scene name, texture key, role, size_m, upright_axis)`` per object;
+            role ``item`` is the table item, ``shelf`` a shelf object.
+
+    Returns:
+        Camera name -> the views it should find.
+    """
+    views: dict[str, list[ObjectView]] = {TABLE_CAMERA: [], SHELF_CAMERA: []}
+    for name, key, role, size_m, upright_axis in objects:
+        if role == "item":
+            views[TABLE_CAMERA].append(ObjectView(name, key, "item", size_m, upright_axis, "+z", "table"))
+        else:
+            views[SHELF_CAMERA].append(ObjectView(name, key, "shelf", size_m, upright_axis, "-x", "shelf"))
+    return views
+
+
+def rotation_error_deg(quaternion_a_wxyz: tuple[float, ...], quaternion_b_wxyz: tuple[float, ...]) -> float:
+    """The angle of the rotation between two orientations, deg (0-180)."""
+    dot = abs(float(np.dot(quaternion_a_wxyz, quaternion_b_wxyz)))
+    dot /= float(np.linalg.norm(quaternion_a_wxyz) * np.linalg.norm(quaternion_b_wxyz))
+    return math.degrees(2 * math.acos(min(1.0, dot)))
