@@ -13,6 +13,7 @@ context before every frame, so a cell open alongside keeps rendering correctly.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import mujoco
@@ -21,6 +22,7 @@ import numpy as np
 from executive.backends.sim.scene_sampling import ObjectSpec, sample_scene
 from executive.backends.sim.textures import GRID_LAYOUT, GRID_SIZE, texture_file
 from executive.config.loading import LoadedCell
+from models.particles import SolidPart
 from perception.camera_model import Intrinsics, PinholeCamera
 from perception.faces import FACES, FaceName, face_corners_in_object_m, face_size_m
 from perception.object_database import ObjectDatabase, ObjectEntry
@@ -135,7 +137,8 @@ def build_reference_database(
     """Reference images of every object the cell's scenes hold.
 
     Catalog objects are rendered at their catalog size; a random box slot (one texture per
-    slot, whatever size a seed draws) at its size for ``seed`` (the cell's seed when None).
+    slot, whatever size a seed draws) at the nominal size its texture was drawn for, so its
+    reference shows the pattern undistorted (the middle of what the seeds draw).
 
     Args:
         cell: The validated cell.
@@ -145,6 +148,14 @@ def build_reference_database(
     sample = sample_scene(cell, cell.config.seed if seed is None else seed)
     entries = {}
     for placed in sample.objects:
-        entry = render_reference_entry(placed.spec)
+        spec = placed.spec
+        if spec.kind == "random_box":
+            nominal = spec.texture_size_m
+            spec = replace(
+                spec,
+                size_m=nominal,
+                parts=(SolidPart(shape="box", center_m=(0.0, 0.0, 0.0), size_m=nominal),),
+            )
+        entry = render_reference_entry(spec)
         entries[entry.key] = entry
     return ObjectDatabase(entries, source)
