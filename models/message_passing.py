@@ -79,9 +79,16 @@ class MessagePassingNetwork(nn.Module):
             count = torch.zeros(group_count, 1, dtype=nodes.dtype, device=nodes.device)
             count.index_add_(0, member_group, torch.ones_like(member_group, dtype=nodes.dtype).unsqueeze(-1))
         for step, (edge_update, node_update) in enumerate(zip(self.edge_updates, self.node_updates)):
-            edge_latent = edge_latent + edge_update(
-                torch.cat([edge_latent, node_latent[receivers], node_latent[senders]], dim=-1)
-            )
+            # NB: the first layer on [edge, receiver, sender] is split into its three blocks so
+            # the node blocks are applied once per node, not once per edge (same result).
+            first, rest = edge_update[0], edge_update[1:]
+            hidden = node_latent.shape[-1]
+            weight = first.weight
+            from_receiver = node_latent @ weight[:, hidden : 2 * hidden].T
+            from_sender = node_latent @ weight[:, 2 * hidden :].T
+            pre = edge_latent @ weight[:, :hidden].T
+            pre = pre + first.bias.to(pre.dtype) + from_receiver[receivers] + from_sender[senders]
+            edge_latent = edge_latent + rest(pre)
             incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
             node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
             if self.group_updates is not None and groups is not None:

@@ -110,11 +110,12 @@ class ObjectGNN(MessagePassingNetwork):
         decoded = self.propagate(
             features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers_flat, senders_flat
         )
-        decoded = decoded.reshape(b, nodes, 6)[:, :m]
-        translation = decoded[..., :3] * scale.motion_std_m
-        rotation = axis_angle_to_matrix(decoded[..., 3:] * 0.1)
-        offsets = batch.object_particles - object_centre.unsqueeze(-2)
-        objects = offsets @ rotation.transpose(-1, -2) + (object_centre + translation).unsqueeze(-2)
+        decoded = decoded.reshape(b, nodes, 6)[:, :m].to(dtype)
+        with torch.autocast(device_type=device.type, enabled=False):  # poses in float32
+            translation = decoded[..., :3] * scale.motion_std_m
+            rotation = axis_angle_to_matrix(decoded[..., 3:] * 0.1)
+            offsets = batch.object_particles - object_centre.unsqueeze(-2)
+            objects = offsets @ rotation.transpose(-1, -2) + (object_centre + translation).unsqueeze(-2)
         objects = torch.where(batch.object_valid[:, :, None, None], objects, batch.object_particles)
         return objects, batch.gripper_particles + batch.gripper_motion
 

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from models.graph import DYNAMIC, GRIPPER, RELATIONS, STATIC, build_edges
+from models.graph import DYNAMIC, GRIPPER, RELATIONS, STATIC, build_edges_blocked
 from models.message_passing import MessagePassingNetwork
 from models.rigid import rigidify
 from models.transitions import TransitionBatch
@@ -163,11 +163,13 @@ class ParticleGNN(MessagePassingNetwork):
         features[:, :, 10] = -1.0  # gravity, along world -z
         features = features * valid.unsqueeze(-1)
 
-        edges = build_edges(
-            positions,
-            kind,
-            object_index,
-            valid,
+        edges = build_edges_blocked(
+            batch.object_particles.reshape(b, m * p, 3),
+            object_index[: m * p],
+            valid[:, : m * p],
+            batch.fixture_particles.reshape(b, f * p, 3),
+            valid[:, m * p : m * p + f * p],
+            batch.gripper_particles,
             object_radius_m=config.object_radius_m,
             gripper_radius_m=config.gripper_radius_m,
             max_neighbours=config.max_neighbours,
@@ -200,16 +202,17 @@ class ParticleGNN(MessagePassingNetwork):
         decoded = self.propagate(
             features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers, senders, groups, b * m
         )
-        motion = decoded.reshape(b, nodes, 3) * scale.motion_std_m
+        motion = decoded.reshape(b, nodes, 3).to(dtype) * scale.motion_std_m
 
         predicted = positions + motion
         objects = predicted[:, : m * p].reshape(b, m, p, 3)
         # Rigid fits of real objects only: an all-zero padding object would make the SVD's
         # gradient NaN, and NaN times a zero mask is still NaN.
         valid_objects = batch.object_valid
-        rigid = rigidify(
-            batch.object_particles[valid_objects], objects[valid_objects], mode=config.rigid_mode
-        )
+        with torch.autocast(device_type=device.type, enabled=False):  # the SVD needs float32
+            rigid = rigidify(
+                batch.object_particles[valid_objects], objects[valid_objects].float(), mode=config.rigid_mode
+            )
         objects = batch.object_particles.clone()
         objects[valid_objects] = rigid
         gripper = predicted[:, m * p + f * p :]

@@ -1,0 +1,166 @@
+"""Black-box and gradient optimisers over a skill's normalised parameters, one interface.
+
+Each optimiser minimises ``cost(u)`` for u in the box [-1, 1]^D (a skill's normalised
+parameters, :class:`skills.parameter_spaces.ParameterSpace`), given a budget of candidate
+evaluations. ``cost`` takes a batch (B, D) and returns (B,) costs; for gradient descent it
+must be differentiable. Every candidate a method evaluates counts against its budget
+(for CEM summed over iterations; for gradient descent every start at every step).
+
+- :func:`random_shooting`: uniform samples, keep the best (the paper's planner).
+- :func:`cross_entropy_method`: a Gaussian refit to the elite fraction each iteration.
+- :func:`gradient_descent`: the best of a random batch, then Adam through the cost from
+  several starts, clamped to the box.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+Cost = Callable[[torch.Tensor], torch.Tensor]
+OPTIMISERS = ("random_shooting", "cem", "gradient_descent")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much one plan may spend.
+
+    Attributes:
+        samples: Candidate evaluations in total.
+        iterations: CEM iterations / gradient steps.
+        time_limit_s: Stop starting new batches after this long (the best so far is kept).
+        elite_fraction: CEM's elite share of each iteration.
+        starts: Gradient descent's parallel starts.
+        learning_rate: Gradient descent's step size (normalised units).
+    """
+
+    samples: int = 1000
+    iterations: int = 5
+    time_limit_s: float = 60.0
+    elite_fraction: float = 0.1
+    starts: int = 16
+    learning_rate: float = 0.05
+
+
+@dataclass(frozen=True)
+class OptimiserResult:
+    """The best parameters found.
+
+    Attributes:
+        parameters: (D,) normalised.
+        cost: Its cost.
+        evaluated: Candidates evaluated.
+        history: Best cost after each batch (for plots and tests).
+    """
+
+    parameters: torch.Tensor
+    cost: float
+    evaluated: int
+    history: tuple[float, ...]
+
+
+def _uniform(count: int, dimension: int, generator: torch.Generator) -> torch.Tensor:
+    return torch.rand(count, dimension, generator=generator, dtype=torch.float64) * 2 - 1
+
+
+def random_shooting(cost: Cost, dimension: int, budget: Budget, generator: torch.Generator) -> OptimiserResult:
+    """Uniform samples in the box; the best one."""
+    started = time.perf_counter()
+    best_u, best_cost, evaluated, history = None, float("inf"), 0, []
+    batch = max(1, min(budget.samples, 250))
+    while evaluated < budget.samples and (evaluated == 0 or time.perf_counter() - started < budget.time_limit_s):
+        u = _uniform(min(batch, budget.samples - evaluated), dimension, generator)
+        with torch.no_grad():
+            costs = cost(u)
+        evaluated += len(u)
+        index = int(torch.argmin(costs))
+        if float(costs[index]) < best_cost:
+            best_u, best_cost = u[index], float(costs[index])
+        history.append(best_cost)
+    return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
+
+
+def cross_entropy_method(
+    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+) -> OptimiserResult:
+    """``iterations`` rounds of samples/iterations candidates from a refitted Gaussian."""
+    started = time.perf_counter()
+    per_iteration = max(2, budget.samples // max(1, budget.iterations))
+    elites = max(1, int(round(per_iteration * budget.elite_fraction)))
+    mean = torch.zeros(dimension, dtype=torch.float64)
+    std = torch.full((dimension,), 0.6, dtype=torch.float64)
+    best_u, best_cost, evaluated, history = None, float("inf"), 0, []
+    for iteration in range(budget.iterations):
+        if iteration and time.perf_counter() - started > budget.time_limit_s:
+            break
+        count = min(per_iteration, budget.samples - evaluated)
+        if count <= 0:
+            break
+        noise = torch.randn(count, dimension, generator=generator, dtype=torch.float64)
+        u = (mean + std * noise).clamp(-1, 1)
+        if iteration == 0:
+            u[: count // 2] = _uniform(count // 2, dimension, generator)  # cover the box once
+        with torch.no_grad():
+            costs = cost(u)
+        evaluated += count
+        order = torch.argsort(costs)
+        if float(costs[order[0]]) < best_cost:
+            best_u, best_cost = u[order[0]], float(costs[order[0]])
+        elite = u[order[:elites]]
+        mean = elite.mean(0)
+        std = (elite.std(0, unbiased=False) if elites > 1 else std * 0.5).clamp_min(0.02)
+        history.append(best_cost)
+    return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
+
+
+def gradient_descent(cost: Cost, dimension: int, budget: Budget, generator: torch.Generator) -> OptimiserResult:
+    """Random candidates, then Adam from the best ``starts`` of them for the remaining budget."""
+    started = time.perf_counter()
+    starts = max(1, min(budget.starts, budget.samples // 2))
+    initial_count = max(starts, budget.samples // 2)
+    u = _uniform(initial_count, dimension, generator)
+    with torch.no_grad():
+        costs = cost(u)
+    evaluated = initial_count
+    order = torch.argsort(costs)
+    best_u, best_cost = u[order[0]], float(costs[order[0]])
+    history = [best_cost]
+    variables = u[order[:starts]].clone().requires_grad_(True)
+    optimiser = torch.optim.Adam([variables], lr=budget.learning_rate)
+    steps = max(1, (budget.samples - evaluated) // starts)
+    for _ in range(steps):
+        if time.perf_counter() - started > budget.time_limit_s:
+            break
+        costs = cost(variables)
+        evaluated += starts
+        index = int(torch.argmin(costs.detach()))
+        if float(costs[index]) < best_cost:
+            best_u, best_cost = variables.detach()[index].clone(), float(costs[index])
+        optimiser.zero_grad()
+        costs.sum().backward()
+        optimiser.step()
+        with torch.no_grad():
+            variables.clamp_(-1, 1)
+        history.append(best_cost)
+    return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
+
+
+def optimise(
+    name: str, cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+) -> OptimiserResult:
+    """Runs the named optimiser (one of :data:`OPTIMISERS`).
+
+    Raises:
+        ValueError: Unknown name.
+    """
+    methods = {
+        "random_shooting": random_shooting,
+        "cem": cross_entropy_method,
+        "gradient_descent": gradient_descent,
+    }
+    if name not in methods:
+        raise ValueError(f"unknown optimiser {name!r} (expected one of {', '.join(OPTIMISERS)})")
+    return methods[name](cost, dimension, budget, generator)

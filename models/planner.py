@@ -1,0 +1,163 @@
+"""Goal-conditioned parameter search: the learned model's predicted outcome against a keyframe.
+
+Lifecycle of one plan (:func:`plan`): the caller builds a :class:`PlanningProblem` (the
+skill's primitive, decision context and parameter space, the scene as particles and the
+goal as particles); an optimiser (:mod:`models.optimisers`) proposes normalised parameter
+batches; each batch becomes key poses through the primitive's own batched function, is
+rolled through the dynamics model (:mod:`models.batched_rollout`) and scored by
+:func:`candidate_costs`. The best candidate is returned with its predicted outcome.
+
+Cost of a candidate (m^2): the mean squared distance of each goal-pose object's particles
+to their goal (known correspondence), averaged over those objects; plus
+``INSIDE_WEIGHT`` x the mean squared distance by which the particles of objects that must
+stay in the shelf lie outside its inner volume; plus ``UPRIGHT_WEIGHT_M2`` x (1 - cos tilt)
+for objects with a stay-upright goal.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import torch
+
+from models.batched_rollout import gripper_layouts_for, rollout_candidates
+from models.optimisers import Budget, optimise
+from models.planning_scene import GoalParticles, PlanningScene
+from models.rigid import fit_rigid_transform
+from skills.context import SkillContext
+from skills.parameter_spaces import ParameterSpace
+from skills.primitive import Primitive
+from skills.scene import ShelfGeometry
+
+INSIDE_WEIGHT = 10.0
+UPRIGHT_WEIGHT_M2 = 0.01  # 1 - cos(10 deg) = 0.015 costs as much as 12 mm of position error
+
+
+@dataclass(frozen=True)
+class PlanningProblem:
+    """Everything one plan needs (see the module docstring)."""
+
+    primitive: Primitive
+    context: SkillContext
+    space: ParameterSpace
+    scene: PlanningScene
+    goal: GoalParticles
+    shelf: ShelfGeometry
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The result of one plan.
+
+    Attributes:
+        parameters: Physical parameters by name.
+        cost: Its cost (m^2, see the module docstring).
+        predicted_particles: (M, P, 3), the model's predicted outcome.
+        predicted_error_mm: RMS distance of the goal-pose objects' predicted particles to
+            their goal, mm.
+        evaluated: Candidates evaluated.
+        plan_time_s: Wall time of the search.
+        optimiser: Which optimiser ran.
+        history: Best cost after each batch.
+    """
+
+    parameters: dict[str, float]
+    cost: float
+    predicted_particles: torch.Tensor
+    predicted_error_mm: float
+    evaluated: int
+    plan_time_s: float
+    optimiser: str
+    history: tuple[float, ...]
+
+
+def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
+    """RMS distance (mm) of the goal-pose objects' particles (M, P, 3) to their goal."""
+    if not bool(goal.has_pose.any()):
+        return 0.0
+    squared = ((particles - goal.particles) ** 2).sum(-1)[goal.has_pose]
+    return float(squared.mean().sqrt()) * 1000.0
+
+
+def _outside_m(particles: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
+    """How far each particle (..., 3) lies outside the shelf's inner volume (m, >= 0)."""
+    c, s = torch.cos(torch.tensor(shelf.yaw_rad)), torch.sin(torch.tensor(shelf.yaw_rad))
+    relative = particles - torch.tensor(shelf.position_in_world_m, dtype=particles.dtype)
+    x = c * relative[..., 0] + s * relative[..., 1]
+    y = -s * relative[..., 0] + c * relative[..., 1]
+    z = relative[..., 2]
+    relu = torch.relu
+    return (
+        relu(-x)
+        + relu(x - shelf.depth_m)
+        + relu(y.abs() - shelf.width_m / 2)
+        + relu(-z)
+        + relu(z - shelf.inner_height_m)
+    )
+
+
+def outcome_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
+    """Costs (B,) of predicted outcomes (B, M, P, 3)."""
+    goal = problem.goal
+    squared = ((predicted - goal.particles) ** 2).sum(-1).mean(-1)  # (B, M)
+    pose = goal.has_pose.to(predicted.dtype)
+    cost = (squared * pose).sum(-1) / pose.sum().clamp_min(1)
+    inside = goal.inside.to(predicted.dtype)
+    outside = (_outside_m(predicted, problem.shelf) ** 2).mean(-1)  # (B, M)
+    cost = cost + INSIDE_WEIGHT * (outside * inside).sum(-1) / inside.sum().clamp_min(1)
+    stay = ~goal.has_pose
+    if bool(stay.any()):
+        local = problem.scene.object_local_particles[stay]  # (S, P, 3)
+        rotation, _ = fit_rigid_transform(local.expand(predicted.shape[0], -1, -1, -1), predicted[:, stay])
+        axes = problem.scene.object_upright_axis[stay]
+        up_z = rotation[:, torch.arange(len(axes)), 2, axes]  # z component of each upright axis
+        cost = cost + UPRIGHT_WEIGHT_M2 * (1 - up_z.abs()).sum(-1)
+    return cost
+
+
+def candidate_costs(model: torch.nn.Module, problem: PlanningProblem, normalised: torch.Tensor) -> torch.Tensor:
+    """Costs (B,) of normalised parameter candidates (B, D) (differentiable)."""
+    physical = problem.space.to_physical(normalised.to(torch.float64))
+    poses = problem.primitive.key_poses(problem.context, physical)
+    labels = tuple(spec.label for spec in problem.primitive.specs)
+    layouts = gripper_layouts_for(model, labels)
+    predicted = rollout_candidates(
+        model, problem.scene, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+    )
+    return outcome_costs(predicted, problem)
+
+
+def predict(model: torch.nn.Module, problem: PlanningProblem, physical: dict[str, float]) -> torch.Tensor:
+    """The model's predicted outcome (M, P, 3) of one physical parameter vector."""
+    vector = torch.tensor([[physical[name] for name in problem.space.names]], dtype=torch.float64)
+    poses = problem.primitive.key_poses(problem.context, vector)
+    layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
+    with torch.no_grad():
+        return rollout_candidates(
+            model, problem.scene, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+        )[0]
+
+
+def plan(
+    model: torch.nn.Module, problem: PlanningProblem, *, optimiser: str, budget: Budget, seed: int = 0
+) -> Plan:
+    """Searches the skill's parameters whose predicted outcome best matches the goal."""
+    started = time.perf_counter()
+    generator = torch.Generator().manual_seed(seed)
+    result = optimise(
+        optimiser, lambda u: candidate_costs(model, problem, u), len(problem.space.names), budget, generator
+    )
+    physical = problem.space.to_physical(result.parameters.detach().to(torch.float64))
+    parameters = {name: float(value) for name, value in zip(problem.space.names, physical)}
+    predicted = predict(model, problem, parameters)
+    return Plan(
+        parameters=parameters,
+        cost=result.cost,
+        predicted_particles=predicted,
+        predicted_error_mm=goal_error_mm(predicted, problem.goal),
+        evaluated=result.evaluated,
+        plan_time_s=time.perf_counter() - started,
+        optimiser=optimiser,
+        history=result.history,
+    )

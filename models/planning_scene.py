@@ -1,0 +1,123 @@
+"""A perceived scene as particles, and a skill's goal as particles with known correspondence.
+
+The planner sees the scene as the cell's perception reports it: object poses and box sizes
+(ground truth in simulation, SIFT poses with vision). Each object becomes ``P`` particles
+sampled uniformly in its box (a seeded NumPy generator, so a scene always gets the same
+particles), the fixtures likewise; the goal of an object is the same local particles placed
+at its goal pose, so the cost compares particle i with particle i.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from models.particles import SolidPart, sample_particles
+from skills.goals import SkillGoal
+from skills.scene import ObjectState, SceneState, quaternion_to_matrix
+
+PARTICLE_SEED = 20231106  # fixed: particles are a representation, not a random draw
+
+
+@dataclass(frozen=True)
+class PlanningScene:
+    """One scene for planning (float32 tensors, metres, world frame).
+
+    Attributes:
+        names: Object names, shelf objects first, the item last (M).
+        object_particles: (M, P, 3).
+        object_local_particles: (M, P, 3), in each object's own frame.
+        object_is_item: (M,) bool.
+        object_upright_axis: (M,) long: the object's own axis that points up when it stands.
+        fixture_particles: (F, P, 3).
+        gripper_position_m: (3,), the grip site now.
+        gripper_quaternion_wxyz: (4,).
+    """
+
+    names: tuple[str, ...]
+    object_particles: torch.Tensor
+    object_local_particles: torch.Tensor
+    object_is_item: torch.Tensor
+    object_upright_axis: torch.Tensor
+    fixture_particles: torch.Tensor
+    gripper_position_m: torch.Tensor
+    gripper_quaternion_wxyz: torch.Tensor
+
+
+def _box_particles(obj: ObjectState, count: int, index: int) -> np.ndarray:
+    part = SolidPart(shape="box", center_m=(0.0, 0.0, 0.0), size_m=tuple(obj.size_m))
+    return sample_particles((part,), count, np.random.default_rng([PARTICLE_SEED, index]))
+
+
+def _world(obj: ObjectState, local: np.ndarray) -> np.ndarray:
+    return np.array(obj.position_in_world_m) + local @ obj.rotation_in_world().T
+
+
+def planning_scene(scene: SceneState, particles_per_object: int) -> PlanningScene:
+    """The particles of a perceived scene.
+
+    Raises:
+        ValueError: The scene has no gripper state (the planner needs the start pose).
+    """
+    if scene.gripper is None:
+        raise ValueError("planning needs the gripper's pose in the scene")
+    local = [_box_particles(obj, particles_per_object, index) for index, obj in enumerate(scene.objects)]
+    fixtures = [
+        _world(obj, _box_particles(obj, particles_per_object, 1000 + index)) for index, obj in enumerate(scene.fixtures)
+    ]
+    as_tensor = lambda array: torch.tensor(np.asarray(array), dtype=torch.float32)  # noqa: E731
+    return PlanningScene(
+        names=tuple(obj.name for obj in scene.objects),
+        object_particles=as_tensor([_world(obj, lp) for obj, lp in zip(scene.objects, local)]),
+        object_local_particles=as_tensor(local),
+        object_is_item=torch.tensor([obj.role == "item" for obj in scene.objects]),
+        object_upright_axis=torch.tensor([obj.upright_axis for obj in scene.objects]),
+        fixture_particles=as_tensor(fixtures),
+        gripper_position_m=as_tensor(scene.gripper.position_in_world_m),
+        gripper_quaternion_wxyz=as_tensor(scene.gripper.quaternion_wxyz_in_world),
+    )
+
+
+@dataclass(frozen=True)
+class GoalParticles:
+    """A skill's goal on the particles of a :class:`PlanningScene`.
+
+    Attributes:
+        particles: (M, P, 3): where each particle should end (the start for ``stay`` goals).
+        has_pose: (M,) bool: the object has a goal pose (else it should stay inside, upright).
+        inside: (M,) bool: the object should end inside the shelf.
+    """
+
+    particles: torch.Tensor
+    has_pose: torch.Tensor
+    inside: torch.Tensor
+
+
+def goal_particles(scene: PlanningScene, goal: SkillGoal, *, item_inside: bool) -> GoalParticles:
+    """The goal particles of ``goal`` (one entry per scene object, matched by name).
+
+    Args:
+        scene: The planning scene.
+        goal: From :func:`skills.goals.goals_for`.
+        item_inside: The item should end inside the shelf (after transport).
+    """
+    particles, has_pose, inside = [], [], []
+    for index, name in enumerate(scene.names):
+        target = goal.of(name)
+        is_item = bool(scene.object_is_item[index])
+        inside.append(item_inside if is_item else True)
+        if target.kind == "pose":
+            rotation = quaternion_to_matrix(np.array(target.quaternion_wxyz_in_world))
+            local = scene.object_local_particles[index].double().numpy()
+            particles.append(np.array(target.position_in_world_m) + local @ rotation.T)
+            has_pose.append(True)
+        else:
+            particles.append(scene.object_particles[index].double().numpy())
+            has_pose.append(False)
+    return GoalParticles(
+        particles=torch.tensor(np.array(particles), dtype=torch.float32),
+        has_pose=torch.tensor(has_pose),
+        inside=torch.tensor(inside),
+    )
