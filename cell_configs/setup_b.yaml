@@ -71,5 +71,6 @@ planner:
   time_limit_s: 2.0
 model:
   kind: ours
+demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)
 perception:
   source: ground_truth

@@ -86,12 +86,13 @@ def command_validate(args: argparse.Namespace) -> int:
 
 
 def _object_table(report: dict[str, Any]) -> str:
-    header = f"  {'object':<8} {'kind':<16} {'in shelf':>8} {'tilt deg':>9}  position m"
+    header = f"  {'object':<8} {'kind':<16} {'in shelf':>8} {'tilt deg':>9} {'goal mm':>8}  position m"
     rows = [header]
     for obj in report["objects"]:
         position = ", ".join(f"{v:+.3f}" for v in obj["position_m"])
+        goal = "-" if obj["goal_error_mm"] is None else f"{obj['goal_error_mm']:.1f}"
         rows.append(
-            f"  {obj['name']:<8} {obj['kind']:<16} {('yes' if obj['in_shelf'] else 'no'):>8} {obj['tilt_deg']:>9.1f}  ({position})"
+            f"  {obj['name']:<8} {obj['kind']:<16} {('yes' if obj['in_shelf'] else 'no'):>8} {obj['tilt_deg']:>9.1f} {goal:>8}  ({position})"
         )
     return "\n".join(rows)
 
@@ -121,7 +122,13 @@ def command_run(args: argparse.Namespace) -> int:
     def show_step(entry: dict[str, Any]) -> None:
         params = ", ".join(f"{k}={v:g}" for k, v in entry["params"].items())
         reason = f" ({entry['reason']})" if entry["reason"] else ""
-        print(f"  {entry['skill']:<9} {entry['status']:<9} {params}  {entry['robot_time_s']:.1f} s{reason}")
+        planned = (
+            f"  plan {entry['plan_time_s']:.1f} s ({entry['plan']['candidates']} candidates), "
+            f"predicted {entry['predicted_error_mm']:.1f} mm, achieved {entry['achieved_error_mm']:.1f} mm from goal"
+            if entry.get("plan")
+            else ""
+        )
+        print(f"  {entry['skill']:<9} {entry['status']:<9} {params}  {entry['robot_time_s']:.1f} s{planned}{reason}")
 
     try:
         reports = run_trials(cell, seeds, heuristic=args.heuristic, on_report=show, on_step=show_step)

@@ -1,10 +1,12 @@
 """Running a cell: build it, run its skill sequence, check success, report.
 
-With ``heuristic=True`` each step runs the primitive with heuristic parameters; a step that
-fails ends the sequence (retries and fallbacks are the behavior tree's, a later issue) and
-the rest are reported ``not_run``. Without it (until the planner lands) a run builds the
-cell, settles the scene and reports it unchanged. The success check is always applied for
-real, so a run never reports a success it did not check.
+Without ``heuristic`` each step is planned: the cell's dynamics model (the shipped
+checkpoints of ``model.kind``, or ``model.checkpoints``) and optimiser search the skill's
+parameters against the demonstration's keyframe for that step (:mod:`executive.skill_planning`),
+then the primitive executes them. With ``heuristic=True`` each step runs with heuristic
+parameters. A step that fails ends the sequence (retries and fallbacks are the behavior
+tree's, a later issue) and the rest are reported ``not_run``. The success check is always
+applied for real, so a run never reports a success it did not check.
 """
 
 from __future__ import annotations
@@ -53,6 +55,52 @@ def _executed_step(outcome) -> dict[str, Any]:
     }
 
 
+def load_planner_parts(cell: LoadedCell, skills_override: tuple[str, ...] | None = None, kind: str | None = None):
+    """The demonstration and the per-skill dynamics models a planned run needs.
+
+    Raises:
+        UnsupportedCellError: No demonstration is configured, or a checkpoint is missing.
+    """
+    from executive.demonstrations import DemonstrationError, load_demonstration
+    from executive.skill_planning import default_checkpoint
+    from models.training import TrainingError, load_model
+
+    config = cell.config
+    if config.demonstration is None:
+        raise UnsupportedCellError("demonstration: a planned run needs a demonstration file (or use --heuristic)")
+    try:
+        demonstration = load_demonstration(cell.resolve(config.demonstration))
+    except DemonstrationError as error:
+        raise UnsupportedCellError(str(error).splitlines()[0]) from None
+    kind = kind or config.model.kind
+    models = {}
+    for step in config.skills:
+        path = (
+            cell.resolve(config.model.checkpoints[step.skill])
+            if step.skill in config.model.checkpoints and kind == config.model.kind
+            else default_checkpoint(step.skill, kind)
+        )
+        try:
+            models[step.skill] = load_model(path)
+        except TrainingError as error:
+            raise UnsupportedCellError(f"model: {error}") from None
+    return demonstration, models
+
+
+def _planned_step(planner, skills, sim, skill: str, seed: int, on_plan=None) -> tuple[dict[str, Any], Any]:
+    scene = sim.state()
+    plan, parts = planner.plan(skill, scene, seed=seed)
+    if on_plan is not None:
+        on_plan(skill, plan)
+    outcome = skills.execute(skill, plan.parameters)
+    entry = _executed_step(outcome)
+    entry["plan_time_s"] = round(plan.plan_time_s, 3)
+    entry["predicted_error_mm"] = round(plan.predicted_error_mm, 2)
+    entry["achieved_error_mm"] = round(planner.achieved_error_mm(parts, sim.state()), 2)
+    entry["plan"] = {"optimizer": plan.optimiser, "candidates": plan.evaluated, "cost": plan.cost}
+    return entry, parts
+
+
 def run_trials(
     cell: LoadedCell,
     seeds: list[int],
@@ -79,6 +127,7 @@ def run_trials(
 
     check_supported(cell)
     config = cell.config
+    planned = None if heuristic else load_planner_parts(cell)
     reports = []
     sim: SimCell | None = None
     try:
@@ -89,6 +138,7 @@ def run_trials(
             else:
                 sim.reset(seed)
             steps: list[dict[str, Any]] = []
+            last_goal = None
             if heuristic:
                 skills = CellSkills(cell, SimRobot(sim), sim.state)
                 failed = False
@@ -102,7 +152,20 @@ def run_trials(
                     if on_step is not None:
                         on_step(entry)
             else:
-                steps = [not_run_step(step.skill) for step in config.skills]
+                from executive.skill_planning import SkillPlanner
+
+                skills = CellSkills(cell, SimRobot(sim), sim.state)
+                planner = SkillPlanner(cell, skills, *planned)
+                failed = False
+                for step in config.skills:
+                    if failed:
+                        steps.append(not_run_step(step.skill))
+                        continue
+                    entry, last_goal = _planned_step(planner, skills, sim, step.skill, seed)
+                    steps.append(entry)
+                    failed = entry["status"] != "succeeded"
+                    if on_step is not None:
+                        on_step(entry)
             scene = sim.state()
             verdict = check_success(
                 scene,
@@ -110,13 +173,7 @@ def run_trials(
                 in_shelf_margin_m=config.success.in_shelf_margin_m,
             )
             specs = {placed.spec.name: placed.spec for placed in sim.scene_sample.objects}
-            notes = (
-                []
-                if heuristic
-                else [
-                    "no planner yet: the settled start scene is reported (use --heuristic to run the skills)"
-                ]
-            )
+            notes = []
             if not sim.last_reset.settled:
                 notes.append(f"objects still moved after {sim.last_reset.settle_steps} settle steps")
             report = build_report(
@@ -129,6 +186,8 @@ def run_trials(
                 steps=steps,
                 notes=notes,
             )
+            if last_goal is not None:
+                _fill_goal_errors(report, planner, last_goal, scene)
             reports.append(report)
             if on_report is not None:
                 on_report(report)
@@ -136,3 +195,20 @@ def run_trials(
         if sim is not None:
             sim.close()
     return reports
+
+
+def _fill_goal_errors(report: dict[str, Any], planner, parts, scene) -> None:
+    """Per object, the RMS distance (mm) of its particles to the last planned step's goal."""
+    from models.planner import goal_error_mm
+    from models.planning_scene import GoalParticles
+
+    goal = parts.particles_goal
+    particles = planner.particles_of(scene, parts)
+    for index, name in enumerate(parts.problem.scene.names):
+        if not bool(goal.has_pose[index]):
+            continue
+        single = GoalParticles(goal.particles[index : index + 1], goal.has_pose[index : index + 1], goal.inside[index : index + 1])
+        error = goal_error_mm(particles[index : index + 1], single)
+        for entry in report["objects"]:
+            if entry["name"] == name:
+                entry["goal_error_mm"] = round(error, 2)

@@ -94,7 +94,11 @@ class SkillPlanner:
         optimiser, budget = self.budget(skill, scale)
         return plan(self.models[skill], parts.problem, optimiser=optimiser, budget=budget, seed=seed), parts
 
+    @staticmethod
+    def particles_of(scene: SceneState, parts: ProblemParts) -> torch.Tensor:
+        """The particles (M, P, 3) of ``scene``'s objects, as the problem's scene samples them."""
+        return planning_scene(scene, parts.problem.scene.object_particles.shape[1]).object_particles
+
     def achieved_error_mm(self, parts: ProblemParts, scene_after: SceneState) -> float:
         """RMS distance (mm) of the goal-pose objects to their goal in the scene after the skill."""
-        particles = planning_scene(scene_after, parts.problem.scene.object_particles.shape[1]).object_particles
-        return goal_error_mm(particles, parts.particles_goal)
+        return goal_error_mm(self.particles_of(scene_after, parts), parts.particles_goal)

@@ -136,9 +136,10 @@ def gradient_descent(cost: Cost, dimension: int, budget: Budget, generator: torc
             break
         costs = cost(variables)
         evaluated += starts
-        index = int(torch.argmin(costs.detach()))
-        if float(costs[index]) < best_cost:
-            best_u, best_cost = variables.detach()[index].clone(), float(costs[index])
+        values = costs.detach()
+        index = int(torch.argmin(values))
+        if float(values[index]) < best_cost:
+            best_u, best_cost = variables.detach()[index].clone(), float(values[index])
         optimiser.zero_grad()
         costs.sum().backward()
         optimiser.step()

@@ -11,7 +11,12 @@ Cost of a candidate (m^2): the mean squared distance of each goal-pose object's 
 to their goal (known correspondence), averaged over those objects; plus
 ``INSIDE_WEIGHT`` x the mean squared distance by which the particles of objects that must
 stay in the shelf lie outside its inner volume; plus ``UPRIGHT_WEIGHT_M2`` x (1 - cos tilt)
-for objects with a stay-upright goal.
+for objects with a stay-upright goal; plus ``COLLISION_WEIGHT_M2`` x the fraction of the
+gripper's particles that lie inside an object or fixture box at the primitive's approach
+poses (:attr:`skills.primitive.Primitive.free_motion_poses`). NB: the dynamics model was
+trained on motions the arm really made; a gripper sent down onto the item stops at contact
+in reality, while the model, which places the gripper where it was commanded, predicts the
+item moves regardless. The collision term rules those candidates out geometrically.
 """
 
 from __future__ import annotations
@@ -28,9 +33,12 @@ from models.rigid import fit_rigid_transform
 from skills.context import SkillContext
 from skills.parameter_spaces import ParameterSpace
 from skills.primitive import Primitive
+from skills.rotations import rotate_vector
 from skills.scene import ShelfGeometry
 
 INSIDE_WEIGHT = 10.0
+COLLISION_WEIGHT_M2 = 0.01  # every approach pose fully inside something costs like 100 mm of error
+COLLISION_MARGIN_M = 0.004  # boxes shrunk by this much: grazing contact is not a collision
 UPRIGHT_WEIGHT_M2 = 0.01  # 1 - cos(10 deg) = 0.015 costs as much as 12 mm of position error
 
 
@@ -116,6 +124,22 @@ def outcome_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Te
     return cost
 
 
+def collision_fraction(problem: PlanningProblem, positions_m, quaternions_wxyz, layouts) -> torch.Tensor:
+    """Mean fraction (B,) of gripper particles inside a box over the approach poses."""
+    count = problem.primitive.free_motion_poses
+    if count == 0:
+        return torch.zeros(positions_m.shape[0])
+    scene = problem.scene
+    # (B, A, G, 3) gripper particles at the approach poses (layout of each pose).
+    particles = positions_m[:, :count, None].float() + rotate_vector(
+        quaternions_wxyz[:, :count, None].float(), layouts[1 : count + 1][None]
+    )
+    offsets = particles[:, :, :, None] - scene.box_centres_m  # (B, A, G, Q, 3)
+    local = torch.einsum("bagqi,qij->bagqj", offsets, scene.box_rotations)  # in each box's frame
+    inside = ((local.abs() < (scene.box_half_sizes_m - COLLISION_MARGIN_M).clamp_min(0)).all(-1)).any(-1)
+    return inside.float().mean((-1, -2))
+
+
 def candidate_costs(model: torch.nn.Module, problem: PlanningProblem, normalised: torch.Tensor) -> torch.Tensor:
     """Costs (B,) of normalised parameter candidates (B, D) (differentiable)."""
     physical = problem.space.to_physical(normalised.to(torch.float64))
@@ -125,7 +149,8 @@ def candidate_costs(model: torch.nn.Module, problem: PlanningProblem, normalised
     predicted = rollout_candidates(
         model, problem.scene, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
     )
-    return outcome_costs(predicted, problem)
+    collisions = collision_fraction(problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts)
+    return outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions
 
 
 def predict(model: torch.nn.Module, problem: PlanningProblem, physical: dict[str, float]) -> torch.Tensor:

@@ -34,6 +34,9 @@ class PlanningScene:
         fixture_particles: (F, P, 3).
         gripper_position_m: (3,), the grip site now.
         gripper_quaternion_wxyz: (4,).
+        box_centres_m: (Q, 3): every object's and fixture's box now (collision checks).
+        box_rotations: (Q, 3, 3): box to world.
+        box_half_sizes_m: (Q, 3).
     """
 
     names: tuple[str, ...]
@@ -44,6 +47,9 @@ class PlanningScene:
     fixture_particles: torch.Tensor
     gripper_position_m: torch.Tensor
     gripper_quaternion_wxyz: torch.Tensor
+    box_centres_m: torch.Tensor
+    box_rotations: torch.Tensor
+    box_half_sizes_m: torch.Tensor
 
 
 def _box_particles(obj: ObjectState, count: int, index: int) -> np.ndarray:
@@ -67,6 +73,7 @@ def planning_scene(scene: SceneState, particles_per_object: int) -> PlanningScen
     fixtures = [
         _world(obj, _box_particles(obj, particles_per_object, 1000 + index)) for index, obj in enumerate(scene.fixtures)
     ]
+    boxes = list(scene.objects) + list(scene.fixtures)
     as_tensor = lambda array: torch.tensor(np.asarray(array), dtype=torch.float32)  # noqa: E731
     return PlanningScene(
         names=tuple(obj.name for obj in scene.objects),
@@ -77,6 +84,9 @@ def planning_scene(scene: SceneState, particles_per_object: int) -> PlanningScen
         fixture_particles=as_tensor(fixtures),
         gripper_position_m=as_tensor(scene.gripper.position_in_world_m),
         gripper_quaternion_wxyz=as_tensor(scene.gripper.quaternion_wxyz_in_world),
+        box_centres_m=as_tensor([obj.position_in_world_m for obj in boxes]),
+        box_rotations=as_tensor([obj.rotation_in_world() for obj in boxes]),
+        box_half_sizes_m=as_tensor([np.array(obj.size_m) / 2 for obj in boxes]),
     )
 
 

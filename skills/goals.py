@@ -11,7 +11,9 @@ serves other shelf widths and object counts by this rule (:func:`goals_for`):
    upright: a penalty, no target pose); demo objects beyond the scene's count are dropped.
    If the demo leaned the other way, its keyframes are mirrored across the shelf's centre
    plane first.
-2. **Shelf objects** keep the demo object's orientation in the shelf frame and its depth.
+2. **Shelf objects** keep the demo object's orientation in the shelf frame and its depth
+   (shifted just enough to fit between the open front and the back wall, or centred in
+   depth if the object is deeper than the shelf).
    Across the width they keep their place *in the stack*: the goal's distance from the lean
    wall is the scene's own stack (the thicknesses of the lower-ranked scene objects, plus
    half its own) plus the demo object's slack (how far its centre was from where a tight
@@ -22,7 +24,8 @@ serves other shelf widths and object counts by this rule (:func:`goals_for`):
    shelf objects' goal poses of the same keyframe), clipped so it stays inside the free
    space; it rests on the board.
 4. **The item on the table** (the push keyframe): the scene item's start pose moved by the
-   demo item's displacement during that skill (shelf frame), i.e. the same overhang.
+   demo item's displacement during that skill (shelf frame), i.e. the same overhang. The
+   table does not mirror with the lean direction, so neither does this displacement.
 5. Objects the skill should not move (the shelf objects during push, the item during sweep)
    get their current pose as the goal.
 """
@@ -222,6 +225,13 @@ def _resting_z_m(size_m, rotation_in_shelf: np.ndarray) -> float:
     return float(-_corners(size_m, rotation_in_shelf, np.zeros(3))[:, 2].min())
 
 
+def _fit_depth_m(x_m: float, size_m, rotation_in_shelf: np.ndarray, depth_m: float) -> float:
+    """``x_m`` shifted so the box lies within [0, depth_m] along the shelf's depth."""
+    xs = _corners(size_m, rotation_in_shelf, np.zeros(3))[:, 0]
+    low, high = -xs.min(), depth_m - xs.max()  # allowed range of the centre
+    return (low + high) / 2 if low > high else float(np.clip(x_m, low, high))
+
+
 def _thickness_m(obj) -> float:
     return float(obj.size_m[1])  # shelf objects stand with their own y across the shelf
 
@@ -292,9 +302,8 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
             )
             distance = scene_stack + _thickness_m(obj) / 2 + slack
             rotation = demo.rotation_in_shelf()
-            position = np.array(
-                [demo.position_in_shelf_m[0], wall_y + lean_sign * distance, _resting_z_m(obj.size_m, rotation)]
-            )
+            x = _fit_depth_m(demo.position_in_shelf_m[0], obj.size_m, rotation, shelf.depth_m)
+            position = np.array([x, wall_y + lean_sign * distance, _resting_z_m(obj.size_m, rotation)])
             world = _to_world(shelf, position, rotation)
             goals[obj.name] = ObjectGoal(obj.name, "pose", demo.name, *world)
             corners = _corners(obj.size_m, rotation, position)[:, 1]
@@ -311,9 +320,10 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
     if skill == "sweep":
         goals[scene_item.name] = _current(scene_item)
     elif skill == "push":
-        demo_before = next(obj for obj in before.objects if obj.role == "item")
-        shift = np.array(demo_item.position_in_shelf_m) - np.array(demo_before.position_in_shelf_m)
-        turn = demo_item.rotation_in_shelf() @ demo_before.rotation_in_shelf().T
+        demo_before = next(obj for obj in demonstration.before(skill).objects if obj.role == "item")
+        demo_after = next(obj for obj in demonstration.keyframe(skill).objects if obj.role == "item")
+        shift = np.array(demo_after.position_in_shelf_m) - np.array(demo_before.position_in_shelf_m)
+        turn = demo_after.rotation_in_shelf() @ demo_before.rotation_in_shelf().T
         inverse = rotation_about("z", shelf.yaw_rad).T
         start_position = shelf.to_shelf_frame(np.array(scene_item.position_in_world_m))
         start_rotation = inverse @ scene_item.rotation_in_world()
@@ -335,7 +345,8 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         free_wall_y = -wall_y
         if lean_sign * (centre_y + far_offset - free_wall_y) > 0:  # past the free wall: clip
             centre_y = free_wall_y - far_offset
-        position = np.array([demo_item.position_in_shelf_m[0], centre_y, _resting_z_m(scene_item.size_m, rotation)])
+        x = _fit_depth_m(demo_item.position_in_shelf_m[0], scene_item.size_m, rotation, shelf.depth_m)
+        position = np.array([x, centre_y, _resting_z_m(scene_item.size_m, rotation)])
         world = _to_world(shelf, position, rotation)
         goals[scene_item.name] = ObjectGoal(scene_item.name, "pose", demo_item.name, *world)
     return SkillGoal(skill, tuple(goals[obj.name] for obj in scene.objects))

@@ -68,6 +68,10 @@ class Primitive(ABC):
 
     name: str
     specs: tuple[KeyPoseSettings, ...]
+    free_motion_poses: int = 0
+    """How many leading key poses the gripper must reach without touching anything (the
+    approach before the first intended contact); planners reject candidates whose gripper
+    would already be inside an object or fixture there."""
 
     @abstractmethod
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:

@@ -36,6 +36,7 @@ class Push(Primitive):
     """The push primitive."""
 
     name = "push"
+    free_motion_poses = 2
     specs = (
         via("above", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0),
         KeyPoseSettings("down", GripperCommand.OPEN, max_speed_m_s=0.2, tolerance_m=0.01, timeout_s=2.0),

@@ -35,6 +35,7 @@ class Sweep(Primitive):
     """The sweep primitive."""
 
     name = "sweep"
+    free_motion_poses = 2
     specs = (
         KeyPoseSettings(
             "above",

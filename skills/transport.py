@@ -52,6 +52,7 @@ class Transport(Primitive):
 
     name = "transport"
     phase_2_first_pose = PHASE_2_FIRST_POSE
+    free_motion_poses = 3
     specs = (
         via("approach", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0),
         KeyPoseSettings(

@@ -44,6 +44,7 @@ def cell_dir(tmp_path: Path) -> Path:
     """A folder laid out like cell_configs/: the catalog beside the cell files."""
     (tmp_path / "catalog").mkdir()
     shutil.copyfile(CATALOG_FILE, tmp_path / "catalog" / "objects.yaml")
+    shutil.copytree(CELL_DIR / "demos", tmp_path / "demos", dirs_exist_ok=True)
     return tmp_path
 
 
@@ -622,7 +623,7 @@ def test_backend_defaults_to_sim(cell_dir: Path, base_data: dict[str, Any]) -> N
 
 
 def test_existing_demonstration_loads_and_resolves(cell_dir: Path, base_data: dict[str, Any]) -> None:
-    (cell_dir / "demos").mkdir()
+    (cell_dir / "demos").mkdir(exist_ok=True)
     (cell_dir / "demos" / "demo.npz").write_bytes(b"")
     loaded = load_cell(write_cell(cell_dir, mutated(base_data, (("demonstration",), "demos/demo.npz"))))
     assert loaded.resolve(loaded.config.demonstration) == cell_dir / "demos" / "demo.npz"
@@ -651,7 +652,7 @@ def test_absolute_demonstration_path_loads(
 
 
 def test_a_demonstration_folder_is_not_a_file(cell_dir: Path, base_data: dict[str, Any]) -> None:
-    (cell_dir / "demos").mkdir()
+    (cell_dir / "demos").mkdir(exist_ok=True)
     problems = load_problems(write_cell(cell_dir, mutated(base_data, (("demonstration",), "demos"))))
     assert [path_of(p) for p in problems] == ["demonstration"]
     assert "file not found" in problems[0]

@@ -18,6 +18,7 @@ with open("cell_configs/shelf_035.yaml") as stream:
 def _parse(tmp_path):
     (tmp_path / "catalog").mkdir()
     shutil.copy("cell_configs/catalog/objects.yaml", tmp_path / "catalog" / "objects.yaml")
+    shutil.copytree("cell_configs/demos", tmp_path / "demos", dirs_exist_ok=True)
 
     def parse(mutate):
         data = copy.deepcopy(BASE)

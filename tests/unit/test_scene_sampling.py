@@ -112,6 +112,7 @@ def test_impossible_tilt_is_a_clear_error(tmp_path):
     data["shelf_objects"]["tilt_deg"] = {"min": 55, "max": 60}
     (tmp_path / "catalog").mkdir()
     shutil.copy("cell_configs/catalog/objects.yaml", tmp_path / "catalog" / "objects.yaml")
+    shutil.copytree("cell_configs/demos", tmp_path / "demos", dirs_exist_ok=True)
     (tmp_path / "steep.yaml").write_text(yaml.safe_dump(data))
     with pytest.raises(SceneError, match=r"shelf_objects.tilt_deg: seed 0: .*lower the tilt range"):
         sample_scene(load_cell(tmp_path / "steep.yaml"), 0)
