@@ -343,6 +343,48 @@ def command_demo_record(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS
 
 
+def command_bench_control(args: argparse.Namespace) -> int:
+    import json
+
+    from executive.bench_control import METHODS, markdown, run_control, summarise
+    from executive.runner import UnsupportedCellError
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        print(f"error: --methods: unknown {unknown} (expected some of {', '.join(METHODS)})", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    chain = tuple(s.strip() for s in args.skills.split(",")) if args.skills else None
+    if chain is not None and chain not in (("push", "transport"), ("sweep", "push", "transport")):
+        print("error: --skills: the shipped demonstrations cover push,transport and sweep,push,transport", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    cells = []
+    for path in args.cells:
+        try:
+            cells.append(load_cell(path))
+        except ConfigError as error:
+            _print_problems(error)
+            return EXIT_BAD_INPUT
+    results = []
+    try:
+        for method in methods:
+            trials = args.oracle_trials if method == "oracle" and args.oracle_trials else args.trials
+            seeds = {cell.config.cell_id: list(range(args.seed, args.seed + trials)) for cell in cells}
+            results += run_control(cells, [method], seeds, skills_override=chain, budget_scale=args.budget_scale)
+    except UnsupportedCellError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    table = summarise(results)
+    print(markdown(table))
+    if args.json:
+        from executive.run_report import write_json_atomically
+
+        write_json_atomically(args.json, {"skills": list(chain) if chain else None, "rows": table})
+        print(f"written to {args.json}")
+    del json
+    return EXIT_SUCCESS
+
+
 DEFAULT_CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
 
 
@@ -352,7 +394,11 @@ def command_train(args: argparse.Namespace) -> int:
 
     overrides = {
         key: value
-        for key, value in (("hidden", args.hidden), ("particles_per_object", args.particles_per_object))
+        for key, value in (
+            ("hidden", args.hidden),
+            ("particles_per_object", args.particles_per_object),
+            ("max_neighbours", args.max_neighbours),
+        )
         if value
     }
     if args.no_object_pooling:
@@ -511,6 +557,19 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
     collect.set_defaults(handler=command_collect)
 
+    bench = commands.add_parser("bench", help="evaluation benchmarks")
+    bench_commands = bench.add_subparsers(dest="bench_command", required=True)
+    control = bench_commands.add_parser("control", help="Tables 2 and 3 in simulation: whole skill chains per method")
+    control.add_argument("cells", type=Path, nargs="+")
+    control.add_argument("--trials", type=_positive_int, default=20, help="seeds per cell (from --seed)")
+    control.add_argument("--seed", type=_non_negative_int, default=0)
+    control.add_argument("--methods", default="ours,robocraft,heuristic,oracle")
+    control.add_argument("--oracle-trials", type=_positive_int, help="fewer seeds for the (slow) oracle")
+    control.add_argument("--skills", help="skill set, e.g. push,transport (default: the cell's)")
+    control.add_argument("--budget-scale", type=float, default=1.0, help="multiplies the cell's planner samples")
+    control.add_argument("--json", type=Path)
+    control.set_defaults(handler=command_bench_control)
+
     demo = commands.add_parser("demo", help="record demonstrations")
     demo_commands = demo.add_subparsers(dest="demo_command", required=True)
     record = demo_commands.add_parser(
@@ -541,6 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--particles-per-object", type=_positive_int, help="use a prefix of the recorded particles"
     )
+    train.add_argument("--max-neighbours", type=_positive_int, help="senders kept per receiver and relation (default 12)")
     train.add_argument(
         "--mode",
         choices=["rollout", "one_step"],

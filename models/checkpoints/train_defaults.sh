@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The commands that produced the shipped checkpoints (see README.md here for the figures).
-# Usage: bash models/checkpoints/train_defaults.sh QUEUE   (QUEUE: transport | push_sweep | all)
+# Usage: bash models/checkpoints/train_defaults.sh QUEUE
+#   QUEUE: transport | push_sweep | all (the full models of Table 1), reduced_transport_push | reduced_sweep
+#   (the planning model: 16 particles per object, 6 senders per relation)
 # Datasets first (not committed):
 #   executive collect --skill S --episodes 300 --workers 2 --seed 0 --out data/S/train
 #   executive collect --skill S --episodes 60 --workers 2 --seed 1 --out data/S/test
@@ -11,10 +13,21 @@ train() {  # skill model budget_s
     "$EXECUTIVE" train --skill "$1" --model "$2" --data "data/$1/train" --out "models/checkpoints/$1_$2.pt" \
         --particles-per-object 32 --hidden 64 --time-budget-s "$3" --seed 0
 }
+train_reduced() {  # skill budget_s
+    "$EXECUTIVE" train --skill "$1" --model ours --data "data/$1/train" --out "models/checkpoints/$1_ours_reduced.pt" \
+        --particles-per-object 16 --max-neighbours 6 --hidden 64 --time-budget-s "$2" --seed 0
+}
 queue=${1:-all}
 if [[ $queue == transport || $queue == all ]]; then
     for model in ours robocraft object; do train transport "$model" 900; done
 fi
 if [[ $queue == push_sweep || $queue == all ]]; then
     for skill in push sweep; do for model in ours robocraft object; do train "$skill" "$model" 600; done; done
+fi
+if [[ $queue == reduced_transport_push ]]; then
+    train_reduced transport 900
+    train_reduced push 600
+fi
+if [[ $queue == reduced_sweep ]]; then
+    train_reduced sweep 600
 fi

@@ -369,6 +369,20 @@ class SimCell:
         image = self.env.sim.render(camera_name=camera_name, width=width, height=height)
         return np.ascontiguousarray(image[::-1])
 
+    # -- snapshots (evaluation only: the oracle re-scores candidates from one state) -----
+
+    def snapshot(self) -> np.ndarray:
+        """The full physics state (MuJoCo's integration state: time, qpos, qvel, act, ...)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return state
+
+    def restore(self, state: np.ndarray) -> None:
+        """Returns the physics to a :meth:`snapshot` of this same model (robots re-bind after)."""
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
     # -- stepping ----------------------------------------------------------------------
 
     def hold(self, control_steps: int) -> None:

@@ -1,0 +1,187 @@
+"""The planning benchmark: candidates/s, seconds per plan per optimiser, GNN vs simulator cost.
+
+All figures come from one run on one machine, so their ratios are meaningful even when the
+machine is shared and noisy:
+
+- ``baseline``: the pre-speed-work path, one candidate at a time through
+  :func:`models.evaluation.rollout`-style per-candidate Python collation, padded, float32.
+- ``batched``: :func:`models.batched_rollout.rollout_candidates` (tensor-only, no padding,
+  blocked edges, split first layer), float32 and bfloat16, optionally ``torch.compile``d.
+- seconds per plan of 1,000 candidates (``--candidates``) for each optimiser.
+- the simulator's cost per candidate: executing one candidate's skill in the simulated cell
+  (wall time), against the model's wall time per candidate.
+
+Usage::
+
+    python benchmarks/bench_planning.py [--skills push,transport] [--checkpoint-dir DIR]
+        [--candidates 1000] [--threads 2] [--compile] [--json PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from executive.backends.sim.cell import SimCell  # noqa: E402
+from executive.backends.sim.robot import SimRobot  # noqa: E402
+from executive.config.loading import load_cell  # noqa: E402
+from executive.demonstrations import load_demonstration  # noqa: E402
+from executive.skill_planning import CHECKPOINT_DIR, SkillPlanner  # noqa: E402
+from executive.skill_runner import CellSkills  # noqa: E402
+from models.batched_rollout import gripper_layouts_for, rollout_candidates  # noqa: E402
+from models.optimisers import OPTIMISERS, Budget  # noqa: E402
+from models.planner import plan  # noqa: E402
+from models.training import MAX_FIXTURES, MAX_OBJECTS, load_model  # noqa: E402
+from models.transitions import collate  # noqa: E402
+from skills.rotations import rotate_vector  # noqa: E402
+
+
+def baseline_candidates_per_s(model, problem, count: int) -> float:
+    """One candidate at a time, padded numpy collation per key pose (the old rollout path)."""
+    generator = torch.Generator().manual_seed(0)
+    physical = problem.space.to_physical(torch.rand(count, len(problem.space.names), generator=generator) * 2 - 1)
+    poses = problem.primitive.key_poses(problem.context, physical.double())
+    layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
+    scene = problem.scene
+    started = time.perf_counter()
+    with torch.no_grad():
+        for candidate in range(count):
+            current = scene.object_particles.numpy()
+            position, quaternion = scene.gripper_position_m, scene.gripper_quaternion_wxyz
+            for pose in range(poses.positions_in_world_m.shape[1]):
+                target_p = poses.positions_in_world_m[candidate, pose].float()
+                target_q = poses.quaternions_wxyz_in_world[candidate, pose].float()
+                now = (position + rotate_vector(quaternion, layouts[pose])).numpy()
+                planned = (target_p + rotate_vector(target_q, layouts[pose])).numpy()
+                step = {
+                    "object_particles": current,
+                    "object_next": current,
+                    "object_offsets": current - current.mean(axis=1, keepdims=True),
+                    "object_is_item": scene.object_is_item.numpy(),
+                    "fixture_particles": scene.fixture_particles.numpy(),
+                    "gripper_particles": now,
+                    "gripper_motion": planned - now,
+                    "gripper_next": planned,
+                }
+                objects, _ = model(collate([step], MAX_OBJECTS, MAX_FIXTURES))
+                current = objects[0, : len(scene.names)].numpy()
+                position, quaternion = target_p, target_q
+    return count / (time.perf_counter() - started)
+
+
+def batched_candidates_per_s(model, problem, count: int, *, bfloat16: bool, repeats: int = 2) -> float:
+    """Candidates/s of the batched rollout (best of ``repeats``)."""
+    generator = torch.Generator().manual_seed(0)
+    physical = problem.space.to_physical(torch.rand(count, len(problem.space.names), generator=generator) * 2 - 1)
+    poses = problem.primitive.key_poses(problem.context, physical.double())
+    layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
+    best = float("inf")
+    with torch.no_grad():
+        for _ in range(repeats):
+            started = time.perf_counter()
+            rollout_candidates(
+                model,
+                problem.scene,
+                poses.positions_in_world_m,
+                poses.quaternions_wxyz_in_world,
+                layouts,
+                bfloat16=bfloat16,
+            )
+            best = min(best, time.perf_counter() - started)
+    return count / best
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cell", default="cell_configs/shelf_035.yaml")
+    parser.add_argument("--skills", default="sweep,push,transport")
+    parser.add_argument("--checkpoint-dir", type=Path, default=CHECKPOINT_DIR)
+    parser.add_argument("--kind", default="ours")
+    parser.add_argument("--candidates", type=int, default=1000)
+    parser.add_argument("--baseline-candidates", type=int, default=10)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--compile", action="store_true", help="also measure torch.compile'd message passing")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    cell = load_cell(args.cell)
+    demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
+    sim = SimCell(cell, args.seed)
+    skills = CellSkills(cell, SimRobot(sim), sim.state)
+    rows = []
+    for skill in args.skills.split(","):
+        checkpoint = args.checkpoint_dir / f"{skill}_{args.kind}.pt"
+        model = load_model(checkpoint)
+        planner = SkillPlanner(cell, skills, demonstration, {skill: model})
+        sim.reset(args.seed)
+        if skill == "transport":  # transport starts after a push, as in a run
+            skills.execute("push", skills.heuristic("push"))
+        start_scene = sim.state()
+        problem = planner.problem(skill, start_scene).problem
+        row = {"skill": skill, "checkpoint": str(checkpoint), "key_poses": len(problem.primitive.specs)}
+        print(f"[{skill}] baseline ({args.baseline_candidates} candidates) ...", flush=True)
+        row["baseline_candidates_per_s"] = baseline_candidates_per_s(model, problem, args.baseline_candidates)
+        print(f"[{skill}] batched fp32 / bf16 ({args.candidates} candidates) ...", flush=True)
+        row["batched_fp32_candidates_per_s"] = batched_candidates_per_s(model, problem, args.candidates, bfloat16=False)
+        row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(model, problem, args.candidates, bfloat16=True)
+        if args.compile:
+            print(f"[{skill}] compiling ...", flush=True)
+            started = time.perf_counter()
+            model.propagate = torch.compile(model.propagate, dynamic=True)
+            batched_candidates_per_s(model, problem, 64, bfloat16=True, repeats=1)
+            row["compile_s"] = time.perf_counter() - started
+            row["compiled_bf16_candidates_per_s"] = batched_candidates_per_s(
+                model, problem, args.candidates, bfloat16=True
+            )
+        for optimiser in OPTIMISERS:
+            print(f"[{skill}] plan with {optimiser} ...", flush=True)
+            budget = Budget(samples=args.candidates, iterations=5, time_limit_s=600)
+            result = plan(model, problem, optimiser=optimiser, budget=budget, seed=0)
+            row[f"{optimiser}_s_per_plan"] = result.plan_time_s
+            row[f"{optimiser}_candidates"] = result.evaluated
+            row[f"{optimiser}_cost"] = result.cost
+        print(f"[{skill}] simulator cost of one candidate ...", flush=True)
+        sim_times = []
+        for candidate in range(3):
+            sim.reset(args.seed)
+            if skill == "transport":
+                skills.execute("push", skills.heuristic("push"))
+            parameters = skills.heuristic(skill)
+            started = time.perf_counter()
+            skills.execute(skill, parameters)
+            sim_times.append(time.perf_counter() - started)
+        row["simulator_s_per_candidate"] = float(np.median(sim_times))
+        fastest = max(v for k, v in row.items() if k.endswith("candidates_per_s"))
+        row["simulator_over_gnn_cost_ratio"] = row["simulator_s_per_candidate"] * fastest
+        rows.append(row)
+    sim.close()
+
+    print()
+    print(f"planning benchmark: {args.cell} seed {args.seed}, {args.threads} threads, {args.candidates} candidates")
+    print("| skill | K | baseline cand/s | batched fp32 | batched bf16 | compiled bf16 | RS s/plan | CEM s/plan | GD s/plan | sim s/cand | sim/GNN |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        compiled = f"{row['compiled_bf16_candidates_per_s']:.1f}" if "compiled_bf16_candidates_per_s" in row else "-"
+        print(
+            f"| {row['skill']} | {row['key_poses']} | {row['baseline_candidates_per_s']:.1f} | "
+            f"{row['batched_fp32_candidates_per_s']:.1f} | {row['batched_bf16_candidates_per_s']:.1f} | {compiled} | "
+            f"{row['random_shooting_s_per_plan']:.1f} | {row['cem_s_per_plan']:.1f} | {row['gradient_descent_s_per_plan']:.1f} | "
+            f"{row['simulator_s_per_candidate']:.2f} | {row['simulator_over_gnn_cost_ratio']:.0f} |"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,66 @@
+"""Planned push and transport beat random parameters on shelf_035 (fails if planning breaks).
+
+Ten fixed seeds; each runs the 2-skill chain (push, then transport) twice from the same
+scene: once with parameters planned by the shipped ``ours`` models against the 2-skill
+demonstration (a reduced sample budget, so the test stays short), once with parameters
+drawn uniformly within the cell's bounds. Success is the item's part of the cell's success
+check (inside the shelf, upright): the 2-skill set never straightens the shelf objects.
+"""
+
+import numpy as np
+import pytest
+
+from executive.backends.sim.cell import SimCell
+from executive.backends.sim.robot import SimRobot
+from executive.bench_control import demonstration_for
+from executive.config.loading import load_cell
+from executive.runner import load_planner_parts
+from executive.skill_planning import SkillPlanner
+from executive.skill_runner import CellSkills
+from executive.success_check import check_success
+
+SEEDS = list(range(100, 110))  # not the demonstration's seed 0
+SAMPLES = 64
+
+
+def _item_stowed(cell, sim) -> bool:
+    verdict = check_success(
+        sim.state(), max_tilt_deg=cell.config.success.max_tilt_deg, in_shelf_margin_m=cell.config.success.in_shelf_margin_m
+    )
+    return next(v for v in verdict.objects if v.name == "item").success
+
+
+def _chain(cell, sim, choose) -> bool:
+    skills = CellSkills(cell, SimRobot(sim), sim.state)
+    for skill in ("push", "transport"):
+        outcome = skills.execute(skill, choose(skills, skill))
+        if outcome.state.value != "succeeded":
+            return False
+    return _item_stowed(cell, sim)
+
+
+@pytest.mark.slow
+def test_planned_push_and_transport_beat_random_parameters_by_30_points():
+    cell = load_cell("cell_configs/shelf_035.yaml")
+    demonstration = demonstration_for(("push", "transport"))
+    models = load_planner_parts(cell)[1]
+    scale = SAMPLES / cell.config.planner.samples
+    rng = np.random.default_rng(0)
+    planned, random = [], []
+    with SimCell(cell, SEEDS[0]) as sim:
+        for seed in SEEDS:
+            sim.reset(seed)
+
+            def plan(skills, skill, seed=seed):
+                planner = SkillPlanner(cell, skills, demonstration, models)
+                return planner.plan(skill, sim.state(), scale=scale, seed=seed)[0].parameters
+
+            planned.append(_chain(cell, sim, plan))
+            sim.reset(seed)
+
+            def draw(skills, skill):
+                return {name: float(rng.uniform(low, high)) for name, low, high in skills.space(skill).bounds}
+
+            random.append(_chain(cell, sim, draw))
+    print(f"planned {sum(planned)}/10, random {sum(random)}/10")
+    assert sum(planned) - sum(random) >= 3, (planned, random)
