@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample, sample_scene
 from executive.backends.sim.stowing_env import SHELF_BODY_NAME, CellLayout, StowingCellEnv
+from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
 from executive.config.loading import LoadedCell
 from models.particles import SolidPart, sample_particles
 from skills.scene import GripperState, ObjectState, SceneState, ShelfGeometry, matrix_to_quaternion
@@ -365,7 +366,9 @@ class SimCell:
             raise KeyError(f"no camera {camera_name!r} in this cell")
         width, height = camera.resolution_px
         # NB: freeing any other GL context (another cell's) un-binds ours; bind it first.
-        self.env.sim._render_context_offscreen.gl_ctx.make_current()
+        context = self.env.sim._render_context_offscreen
+        context.gl_ctx.make_current()
+        enable_anisotropic_filtering(self.env.sim.model._model, context.con)
         image = self.env.sim.render(camera_name=camera_name, width=width, height=height)
         return np.ascontiguousarray(image[::-1])
 

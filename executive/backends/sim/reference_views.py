@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from executive.backends.sim.scene_sampling import ObjectSpec, sample_scene
+from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
 from executive.backends.sim.textures import GRID_LAYOUT, GRID_SIZE, texture_file
 from executive.config.loading import LoadedCell
 from models.particles import SolidPart
@@ -99,6 +100,8 @@ def render_reference_entry(spec: ObjectSpec, faces: tuple[FaceName, ...] = tuple
     mujoco.mj_forward(model, data)
     images = {}
     with mujoco.Renderer(model, RENDER_SIZE_PX, RENDER_SIZE_PX) as renderer:
+        renderer._gl_context.make_current()
+        enable_anisotropic_filtering(model, renderer._mjr_context)
         for face in faces:
             camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, f"face{face}")
             renderer.update_scene(data, camera=camera_id)
