@@ -64,3 +64,45 @@ def image_corners_px(width_px: int, height_px: int) -> np.ndarray:
     return np.array(
         [[-0.5, -0.5], [width_px - 0.5, -0.5], [width_px - 0.5, height_px - 0.5], [-0.5, height_px - 0.5]]
     )
+
+
+def reference_points_in_object_m(
+    face: FaceName,
+    size_m: tuple[float, float, float],
+    image_size_px: tuple[int, int],
+    points_px: np.ndarray,
+    relief_m: np.ndarray,
+    reference_distance_m: float,
+) -> np.ndarray:
+    """3D object-frame points (N, 3) of reference pixels (N, 2) of a face with a relief.
+
+    The reference camera sat ``reference_distance_m`` out along the face's normal from its
+    centre, looking at it; the surface point seen at a pixel lies on the ray through the
+    pixel's face-plane point, ``relief`` further from the camera than the plane. NaN rows
+    where the relief has no surface.
+
+    Args:
+        face: The face.
+        size_m: The cuboid the face bounds.
+        image_size_px: The reference image's ``(width, height)``.
+        points_px: Reference pixels ``(u, v)``.
+        relief_m: The face's relief (H, W), m behind the face plane (NaN: no surface).
+        reference_distance_m: The reference camera's distance from the face plane, m.
+    """
+    width_px, height_px = image_size_px
+    points = np.asarray(points_px, float).reshape(-1, 2)
+    top_left = face_corners_in_object_m(face, size_m)[0]
+    axes = FACES[face]
+    normal, right, down = (np.array(v, float) for v in (axes.normal, axes.right, axes.down))
+    width_m, height_m = face_size_m(face, size_m)
+    on_plane = (
+        top_left
+        + np.outer((points[:, 0] + 0.5) / width_px * width_m, right)
+        + np.outer((points[:, 1] + 0.5) / height_px * height_m, down)
+    )
+    columns = np.clip(np.round(points[:, 0]).astype(int), 0, width_px - 1)
+    rows = np.clip(np.round(points[:, 1]).astype(int), 0, height_px - 1)
+    relief = relief_m[rows, columns].astype(float)
+    centre = normal * (np.abs(normal) @ np.asarray(size_m, float)) / 2
+    camera = centre + normal * reference_distance_m
+    return camera + (on_plane - camera) * ((reference_distance_m + relief) / reference_distance_m)[:, None]

@@ -122,3 +122,57 @@ def apply_homography(homography: np.ndarray, points_px: np.ndarray) -> np.ndarra
         result = mapped[:, :2] / mapped[:, 2:3]
     result[~(np.abs(mapped[:, 2]) > 1e-12)] = np.nan
     return result
+
+
+def fit_pose_ransac(
+    object_points_m: np.ndarray,
+    image_px: np.ndarray,
+    camera_matrix: np.ndarray,
+    distortion: np.ndarray,
+    *,
+    threshold_px: float = RANSAC_REPROJECTION_PX,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """RANSAC perspective-n-point pose of 3D points (M, 3) seen at ``image_px`` (M, 2).
+
+    For objects whose surface is not one plane (a roller, a jug), where a homography does
+    not hold. The pose is refined on the inliers.
+
+    Args:
+        object_points_m: Points in the object frame, m.
+        image_px: Where they appear in the camera image, px.
+        camera_matrix: K (3, 3).
+        distortion: OpenCV distortion coefficients (5,).
+        threshold_px: Inlier threshold in the camera image, px.
+        seed: Seeds OpenCV's RNG so RANSAC gives the same answer on every run.
+
+    Returns:
+        ``(rotation_object_to_camera (3, 3), translation_m (3,), inliers (M,) bool)``, or
+        None with fewer than 6 points or when RANSAC finds no pose.
+    """
+    if len(object_points_m) < 6:
+        return None
+    cv2.setRNGSeed(seed)
+    objects = np.ascontiguousarray(object_points_m, np.float64).reshape(-1, 1, 3)
+    images = np.ascontiguousarray(image_px, np.float64).reshape(-1, 1, 2)
+    ok, rvec, tvec, indices = cv2.solvePnPRansac(
+        objects,
+        images,
+        camera_matrix,
+        distortion,
+        iterationsCount=2000,
+        reprojectionError=threshold_px,
+        confidence=0.999,
+        flags=cv2.SOLVEPNP_EPNP,
+    )
+    if not ok or indices is None or len(indices) < 6:
+        return None
+    inliers = np.zeros(len(object_points_m), bool)
+    inliers[indices.ravel()] = True
+    rvec, tvec = cv2.solvePnPRefineLM(
+        objects[inliers], images[inliers], camera_matrix, distortion, rvec, tvec
+    )
+    projected, _ = cv2.projectPoints(objects, rvec, tvec, camera_matrix, distortion)
+    inliers = np.linalg.norm(projected.reshape(-1, 2) - images.reshape(-1, 2), axis=1) <= threshold_px
+    rotation, _ = cv2.Rodrigues(rvec)
+    return rotation, tvec.ravel(), inliers

@@ -28,6 +28,8 @@ from perception.faces import FaceName
 
 INDEX_FILE = "index.json"
 DATABASE_VERSION = 1
+RELIEF_UNIT_M = 1e-4  # relief PNGs store 0.1 mm steps
+_NO_RELIEF = 65535  # relief PNG value where the face's rectangle shows no surface
 
 
 class DatabaseError(Exception):
@@ -44,12 +46,21 @@ class ObjectEntry:
         faces: Face name (``"+z"``, ``"-x"``, ...) -> reference image, RGB uint8 (H, W, 3),
             laid out as :mod:`perception.faces` describes.
         pixels_per_m: Scale of the reference images, px per m of face.
+        reliefs_m: For an object that is no cuboid (a roller, a jug): per face, how far
+            behind the face plane its surface lies at each reference pixel, m, float32 of
+            the face image's (H, W); NaN where the face's rectangle shows no surface.
+            Empty for a cuboid (every face flat).
+        reference_distance_m: Distance of the head-on reference camera from each face
+            plane, m (with the relief it gives each reference pixel's 3D point; 0 when
+            there are no reliefs).
     """
 
     key: str
     size_m: tuple[float, float, float]
     faces: dict[FaceName, np.ndarray] = field(hash=False)
     pixels_per_m: float
+    reliefs_m: dict[FaceName, np.ndarray] = field(default_factory=dict, hash=False)
+    reference_distance_m: float = 0.0
 
 
 class _StrictModel(BaseModel):
@@ -65,6 +76,11 @@ class _EntryFile(_StrictModel):
     size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat]  # nominal cuboid size, m
     pixels_per_m: PositiveFloat  # reference image scale, px per m
     faces: dict[FaceKey, str]  # face -> PNG path relative to the database folder
+    # face -> 16-bit PNG of the relief behind the face plane, 0.1 mm units, 65535 = none
+    reliefs: dict[FaceKey, str] = {}
+    reference_distance_m: Annotated[float, Field(ge=0, allow_inf_nan=False)] = (
+        0.0  # reference camera to face, m
+    )
 
 
 class _IndexFile(_StrictModel):
@@ -119,9 +135,23 @@ class ObjectDatabase:
                 relative = f"{_folder_name(key)}/{face.replace('+', 'pos_').replace('-', 'neg_')}.png"
                 cv2.imwrite(str(folder / relative), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
                 faces[face] = relative
-            index["entries"].append(
-                {"key": key, "size_m": list(entry.size_m), "pixels_per_m": entry.pixels_per_m, "faces": faces}
-            )
+            reliefs = {}
+            for face, relief in sorted(entry.reliefs_m.items()):
+                relative = f"{_folder_name(key)}/{face.replace('+', 'pos_').replace('-', 'neg_')}_relief.png"
+                steps = np.where(
+                    np.isfinite(relief), np.round(np.nan_to_num(relief) / RELIEF_UNIT_M), _NO_RELIEF
+                )
+                cv2.imwrite(str(folder / relative), np.clip(steps, 0, _NO_RELIEF).astype(np.uint16))
+                reliefs[face] = relative
+            record = {
+                "key": key,
+                "size_m": list(entry.size_m),
+                "pixels_per_m": entry.pixels_per_m,
+                "faces": faces,
+            }
+            if reliefs:
+                record.update(reliefs=reliefs, reference_distance_m=entry.reference_distance_m)
+            index["entries"].append(record)
         (folder / INDEX_FILE).write_text(json.dumps(index, indent=1) + "\n")
 
     @classmethod
@@ -152,5 +182,15 @@ class ObjectDatabase:
                 if image is None:
                     raise DatabaseError(f"{folder / relative}: missing or unreadable reference image")
                 faces[face] = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-            entries[item.key] = ObjectEntry(item.key, tuple(item.size_m), faces, item.pixels_per_m)
+            reliefs = {}
+            for face, relative in item.reliefs.items():
+                steps = cv2.imread(str(folder / relative), cv2.IMREAD_UNCHANGED)
+                if steps is None or steps.dtype != np.uint16:
+                    raise DatabaseError(f"{folder / relative}: missing or unreadable relief image")
+                relief = steps.astype(np.float32) * RELIEF_UNIT_M
+                relief[steps == _NO_RELIEF] = np.nan
+                reliefs[face] = relief
+            entries[item.key] = ObjectEntry(
+                item.key, tuple(item.size_m), faces, item.pixels_per_m, reliefs, item.reference_distance_m
+            )
         return cls(entries, index.source)

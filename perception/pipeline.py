@@ -6,6 +6,11 @@ the image, then :mod:`perception.lifting` to a 6D pose. An object is *found* onl
 least ``min_inliers`` RANSAC inliers and a face that lifts to a plausible size; otherwise
 the detection says why and carries no pose (the pipeline never invents one).
 
+An object that is no cuboid (a lint roller, a jug) has a *relief* per face in the database:
+how far behind the bounding face its surface lies. For it the matched reference keypoints
+get 3D points, a RANSAC PnP replaces the homography, and the bounding face's corners,
+projected with that pose, go through the same lifting and size check.
+
 Which face a camera sees is the caller's choice (:class:`ObjectView`): the top camera the
 table item's top face (+z), the side camera the shelf objects' front faces (-x).
 """
@@ -16,16 +21,23 @@ import time
 from dataclasses import dataclass, field
 from typing import Literal
 
+import cv2
 import numpy as np
 
 from perception.camera_model import PinholeCamera
-from perception.faces import FaceName, image_corners_px
+from perception.faces import (
+    FaceName,
+    face_corners_in_object_m,
+    image_corners_px,
+    reference_points_in_object_m,
+)
 from perception.features import (
     Features,
     HomographyFit,
     apply_homography,
     detect,
     fit_homography,
+    fit_pose_ransac,
     ratio_matches,
 )
 from perception.lifting import LiftedPose, LiftError, lift_in_shelf, lift_on_table
@@ -198,15 +210,21 @@ class PosePipeline:
 
         if len(pairs) < self.min_inliers:
             return missing(f"{len(pairs)} matches, fewer than {self.min_inliers}")
-        fit = fit_homography(reference.points_px[pairs[:, 0]], scene.points_px[pairs[:, 1]])
+        entry = self.database.entry(view.key)
+        height_px, width_px = image.shape[:2]
+        if view.face in entry.reliefs_m:
+            fit, corners_px = self._fit_with_relief(camera, reference, scene, pairs, image, view)
+        else:
+            fit = fit_homography(reference.points_px[pairs[:, 0]], scene.points_px[pairs[:, 1]])
+            corners_px = None
         if fit is None:
-            return missing("no homography")
+            return missing("no homography" if view.face not in entry.reliefs_m else "no pose")
         if fit.inlier_count < self.min_inliers:
             return missing(
                 f"{fit.inlier_count} inliers, fewer than {self.min_inliers}", fit.inlier_count, fit
             )
-        height_px, width_px = image.shape[:2]
-        corners_px = apply_homography(fit.homography, image_corners_px(width_px, height_px))
+        if corners_px is None:
+            corners_px = apply_homography(fit.homography, image_corners_px(width_px, height_px))
         try:
             lifted = self._lift(corners_px, camera, view)
         except LiftError as error:
@@ -233,6 +251,57 @@ class PosePipeline:
             fit,
             lifted.angle_rad,
         )
+
+    def _fit_with_relief(
+        self,
+        camera: PinholeCamera,
+        reference: Features,
+        scene: Features,
+        pairs: np.ndarray,
+        image: np.ndarray,
+        view: ObjectView,
+    ) -> tuple[HomographyFit | None, np.ndarray | None]:
+        """Face corners of an object that is no cuboid, from a PnP fit of its relief.
+
+        The matched reference keypoints get their 3D points from the face's relief, a RANSAC
+        PnP gives the object's pose, and the bounding face's corners are projected with it,
+        so lifting (and its size check) treats them like a homography's corners. The fit is
+        returned as the 4-corner homography (for drawing) with the PnP inliers.
+        """
+        entry = self.database.entry(view.key)
+        height_px, width_px = image.shape[:2]
+        reference_px = reference.points_px[pairs[:, 0]]
+        image_px = scene.points_px[pairs[:, 1]]
+        points_m = reference_points_in_object_m(
+            view.face,
+            entry.size_m,
+            (width_px, height_px),
+            reference_px,
+            entry.reliefs_m[view.face],
+            entry.reference_distance_m,
+        )
+        on_surface = np.all(np.isfinite(points_m), axis=1)
+        pose = fit_pose_ransac(
+            points_m[on_surface],
+            image_px[on_surface],
+            camera.intrinsics.matrix(),
+            np.array(camera.distortion, float),
+        )
+        if pose is None:
+            return None, None
+        rotation, translation, inliers_on_surface = pose
+        corners_in_camera = face_corners_in_object_m(view.face, entry.size_m) @ rotation.T + translation
+        if not np.all(corners_in_camera[:, 2] > 0):
+            return None, None
+        corners_px = camera.project(
+            corners_in_camera @ camera.rotation_camera_to_world.T + camera.position_in_world_m
+        )
+        inliers = np.zeros(len(pairs), bool)
+        inliers[np.flatnonzero(on_surface)[inliers_on_surface]] = True
+        homography = cv2.getPerspectiveTransform(
+            image_corners_px(width_px, height_px).astype(np.float32), corners_px.astype(np.float32)
+        )
+        return HomographyFit(homography, reference_px, image_px, inliers), corners_px
 
     def _lift(self, corners_px: np.ndarray, camera: PinholeCamera, view: ObjectView) -> LiftedPose:
         if view.placement == "table":

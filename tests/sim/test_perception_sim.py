@@ -1,10 +1,10 @@
 """The vision pipeline on rendered scenes: a few fixed scenes with honest tolerances.
 
-Tolerances: the benchmark's medians are about 1 mm / 0.05 deg (top) and 2 mm / 0.4 deg
-(side, wide faces); a found object here must be within 5 mm and 2 deg, the issue's
-targets with a margin only on the angle. Seeds 0 of setup_a and setup_c were looked at
-during development (their front faces are 4.5-25 cm wide, which the pipeline finds
-reliably; thin 3 cm faces it often does not, see the README).
+Tolerances: the benchmark's medians are about 1 mm / 0.03 deg (top) and 1 mm / 0.1 deg
+(side); a found object here must be within 5 mm and 2 deg, the issue's targets with a
+margin only on the angle. Seeds 0 of setup_a, setup_c and setup_d were looked at
+during development (setup_d: the 2.8 cm book and the 4 cm sugar box, thin front faces;
+setup_c: the lint roller, which is no cuboid).
 """
 
 import json
@@ -22,13 +22,8 @@ from perception.camera import Camera
 from perception.pipeline import ObjectView, PosePipeline
 from tests.cli_helpers import run_executive
 
-# The lint roller is no cuboid: its handle's texture lies 4 cm behind the bounding box's
-# front face that the homography assumes, which biases its pose by several mm (7.5 mm on
-# setup_c seed 0); boxes have no such excuse.
-POSITION_TOLERANCE_MM = {"lint_roller": 10.0}
 
-
-@pytest.fixture(scope="module", params=["setup_a", "setup_c"])
+@pytest.fixture(scope="module", params=["setup_a", "setup_c", "setup_d"])
 def perceived(request):
     cell = load_cell(f"cell_configs/{request.param}.yaml")
     database = build_reference_database(cell)
@@ -38,13 +33,12 @@ def perceived(request):
 
 def test_every_object_found_within_tolerance(perceived):
     sim, _, result = perceived
-    kinds = {p.spec.name: p.spec.kind for p in sim.scene_sample.objects}
     objects = result.report["objects"]
     assert {o["camera"] for o in objects} == {"top", "side"}
     for obj in objects:
         assert obj["found"], obj
         assert obj["inliers"] >= 12
-        assert obj["position_error_mm"] < POSITION_TOLERANCE_MM.get(kinds[obj["name"]], 5.0), obj
+        assert obj["position_error_mm"] < 5.0, obj
         assert obj["angle_error_deg"] < 2.0, obj
 
 
@@ -72,6 +66,17 @@ def test_rendered_camera_matches_the_camera_model(perceived):
     image = camera.capture()
     assert image.shape == (240, 320, 3)
     assert image[int(round(v)), int(round(u))].astype(int).sum() < 3 * 240  # not the white table
+
+
+def test_renders_filter_textures_anisotropically(perceived):
+    sim, _, _ = perceived
+    from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
+
+    sim.render("side")  # binds the cell's GL context
+    context = sim.env.sim._render_context_offscreen
+    assert enable_anisotropic_filtering(sim.env.sim.model._model, context.con) >= len(
+        sim.scene_sample.objects
+    )
 
 
 def test_random_box_textures_do_not_depend_on_the_seed():

@@ -98,7 +98,10 @@ def render_reference_entry(spec: ObjectSpec, faces: tuple[FaceName, ...] = tuple
     model = mujoco.MjModel.from_xml_string(_model_xml(spec, list(faces)))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    images = {}
+    images, reliefs = {}, {}
+    # A single box is its own cuboid: every face is flat. Anything else (a roller, a jug)
+    # gets a relief per face: how far behind the bounding face its surface lies.
+    with_relief = not (len(spec.parts) == 1 and spec.parts[0].shape == "box")
     with mujoco.Renderer(model, RENDER_SIZE_PX, RENDER_SIZE_PX) as renderer:
         renderer._gl_context.make_current()
         enable_anisotropic_filtering(model, renderer._mjr_context)
@@ -106,6 +109,11 @@ def render_reference_entry(spec: ObjectSpec, faces: tuple[FaceName, ...] = tuple
             camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, f"face{face}")
             renderer.update_scene(data, camera=camera_id)
             rendered = renderer.render()
+            depth_m = None
+            if with_relief:
+                renderer.enable_depth_rendering()
+                depth_m = renderer.render().copy()
+                renderer.disable_depth_rendering()
             axes = FACES[face]
             rotation = np.stack(
                 [np.array(axes.right, float), np.array(axes.down, float), -np.array(axes.normal, float)],
@@ -131,7 +139,24 @@ def render_reference_entry(spec: ObjectSpec, faces: tuple[FaceName, ...] = tuple
             )
             warp = cv2.getPerspectiveTransform(corners_px.astype(np.float32), target.astype(np.float32))
             images[face] = cv2.warpPerspective(rendered, warp, (width_px, height_px), flags=cv2.INTER_AREA)
-    return ObjectEntry(spec.texture_key, tuple(spec.size_m), images, PIXELS_PER_M)
+            if depth_m is not None:
+                # Depth along the optical axis (the face's inward normal) minus the camera's
+                # distance to the face plane; the same warp maps each ray's surface point
+                # onto the plane point it passes through. No surface along a ray: NaN.
+                thickness_m = float(np.abs(np.array(axes.normal)) @ np.array(spec.size_m))
+                relief = depth_m.astype(np.float32) - CAMERA_DISTANCE_M
+                relief[~(relief < thickness_m)] = np.nan
+                reliefs[face] = cv2.warpPerspective(
+                    relief, warp, (width_px, height_px), flags=cv2.INTER_NEAREST, borderValue=float("nan")
+                )
+    return ObjectEntry(
+        spec.texture_key,
+        tuple(spec.size_m),
+        images,
+        PIXELS_PER_M,
+        reliefs,
+        CAMERA_DISTANCE_M if reliefs else 0.0,
+    )
 
 
 def build_reference_database(
