@@ -31,10 +31,12 @@ table_item:
   edge_inset_m: {min: 0.0, max: 0.01}
   yaw_deg: {min: -3, max: 3}
 cameras:
+  # Over the table (placement unchanged). 640x480 (the paper's OAK-D Pro does 1080p): at
+  # 320x240 a 6.5 cm wide jug was a 29 px strip with too few keypoints.
   - name: top
     position_in_world_m: [-0.28, 0.05, 1.50]
     look_at_in_world_m: [-0.28, 0.05, 0.80]
-    resolution_px: [320, 240]
+    resolution_px: [640, 480]
     fov_y_deg: 45
   # Facing the shelf's open front from low under the arm's home pose (the gripper hangs
   # at x -0.13, z 0.95): every shelf object's front face is in view, none hides another's.

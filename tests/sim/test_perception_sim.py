@@ -1,10 +1,10 @@
 """The vision pipeline on rendered scenes: a few fixed scenes with honest tolerances.
 
-Tolerances: the benchmark's medians are about 1 mm / 0.03 deg (top) and 1 mm / 0.1 deg
+Tolerances: the benchmark's medians are about 0.5 mm / 0.01 deg (top) and 1 mm / 0.1 deg
 (side); a found object here must be within 5 mm and 2 deg, the issue's targets with a
-margin only on the angle. Seeds 0 of setup_a, setup_c and setup_d were looked at
+margin only on the angle. Seeds 0 of setup_a, setup_c, setup_d and setup_f were looked at
 during development (setup_d: the 2.8 cm book and the 4 cm sugar box, thin front faces;
-setup_c: the lint roller, which is no cuboid).
+setup_c and setup_f: the lint roller and the Clorox bottle, which are no cuboids).
 """
 
 import json
@@ -64,7 +64,7 @@ def test_rendered_camera_matches_the_camera_model(perceived):
     centre = np.array(item.position_in_world_m) + [0, 0, item.size_m[2] / 2]
     u, v = camera_model(next(c for c in sim.cell.config.cameras if c.name == "top")).project(centre[None])[0]
     image = camera.capture()
-    assert image.shape == (240, 320, 3)
+    assert image.shape == (480, 640, 3)
     assert image[int(round(v)), int(round(u))].astype(int).sum() < 3 * 240  # not the white table
 
 
@@ -77,6 +77,19 @@ def test_renders_filter_textures_anisotropically(perceived):
     assert enable_anisotropic_filtering(sim.env.sim.model._model, context.con) >= len(
         sim.scene_sample.objects
     )
+
+
+def test_the_curved_clorox_bottle_is_found_by_its_relief():
+    # setup_f seed 0: the jug lies on the table; its top is two cylinders, not a plane.
+    cell = load_cell("cell_configs/setup_f.yaml")
+    database = build_reference_database(cell)
+    assert "+z" in database.entry("clorox_bottle").reliefs_m
+    assert not database.entry("kelloggs_box").reliefs_m  # a box is its own cuboid
+    with SimCell(cell, 0, render=True) as sim:
+        report = perceive_scene(sim, database).report
+    item = next(o for o in report["objects"] if o["name"] == "item")
+    assert item["found"], item
+    assert item["position_error_mm"] < 5.0 and item["angle_error_deg"] < 2.0, item
 
 
 def test_random_box_textures_do_not_depend_on_the_seed():

@@ -78,7 +78,7 @@ def test_calibrated_real_camera_model(_parse):
             lambda d: d["cameras"][0].update(
                 intrinsics={"fx_px": 300.0, "fy_px": 300.0, "cx_px": 900.0, "cy_px": 120.0}
             ),
-            "principal point (900.0, 120.0) lies outside the 320x240 image",
+            "principal point (900.0, 120.0) lies outside the 640x480 image",
         ),
         (lambda d: d["cameras"][0].update(focal_px=300.0), "cameras[0].focal_px: unknown key"),
     ],
