@@ -11,7 +11,7 @@ the fraction of objects found, the median position error (distance between centr
 median angle error (angle of the rotation between estimate and truth, so it includes the
 degrees of freedom the cell's geometry fixes), and median ms per frame (SIFT, matching,
 homographies, lifting; rendering excluded). The targets of the perception issue are
-printed beside them. Development looked at seeds 0-3 only; the default seeds are unseen.
+printed beside them. Development looked at seeds 0-9 only; the default seeds are unseen.
 """
 
 from __future__ import annotations
