@@ -1,10 +1,10 @@
 """The vision pipeline on rendered scenes: a few fixed scenes with honest tolerances.
 
-Tolerances: the benchmark's medians are about 1 mm / 0.05 deg (top) and 2 mm / 0.4 deg
-(side, wide faces); a found object here must be within 5 mm and 2 deg, the issue's
-targets with a margin only on the angle. Seeds 0 of setup_a and setup_c were looked at
-during development (their front faces are 4.5-25 cm wide, which the pipeline finds
-reliably; thin 3 cm faces it often does not, see the README).
+Tolerances: the benchmark's medians are about 0.5 mm / 0.01 deg (top) and 1 mm / 0.1 deg
+(side); a found object here must be within 5 mm and 2 deg, the issue's targets with a
+margin only on the angle. Seeds 0 of setup_a, setup_c, setup_d and setup_f were looked at
+during development (setup_d: the 2.8 cm book and the 4 cm sugar box, thin front faces;
+setup_c and setup_f: the lint roller and the Clorox bottle, which are no cuboids).
 """
 
 import json
@@ -22,13 +22,8 @@ from perception.camera import Camera
 from perception.pipeline import ObjectView, PosePipeline
 from tests.cli_helpers import run_executive
 
-# The lint roller is no cuboid: its handle's texture lies 4 cm behind the bounding box's
-# front face that the homography assumes, which biases its pose by several mm (7.5 mm on
-# setup_c seed 0); boxes have no such excuse.
-POSITION_TOLERANCE_MM = {"lint_roller": 10.0}
 
-
-@pytest.fixture(scope="module", params=["setup_a", "setup_c"])
+@pytest.fixture(scope="module", params=["setup_a", "setup_c", "setup_d"])
 def perceived(request):
     cell = load_cell(f"cell_configs/{request.param}.yaml")
     database = build_reference_database(cell)
@@ -38,13 +33,12 @@ def perceived(request):
 
 def test_every_object_found_within_tolerance(perceived):
     sim, _, result = perceived
-    kinds = {p.spec.name: p.spec.kind for p in sim.scene_sample.objects}
     objects = result.report["objects"]
     assert {o["camera"] for o in objects} == {"top", "side"}
     for obj in objects:
         assert obj["found"], obj
         assert obj["inliers"] >= 12
-        assert obj["position_error_mm"] < POSITION_TOLERANCE_MM.get(kinds[obj["name"]], 5.0), obj
+        assert obj["position_error_mm"] < 5.0, obj
         assert obj["angle_error_deg"] < 2.0, obj
 
 
@@ -70,8 +64,32 @@ def test_rendered_camera_matches_the_camera_model(perceived):
     centre = np.array(item.position_in_world_m) + [0, 0, item.size_m[2] / 2]
     u, v = camera_model(next(c for c in sim.cell.config.cameras if c.name == "top")).project(centre[None])[0]
     image = camera.capture()
-    assert image.shape == (240, 320, 3)
+    assert image.shape == (480, 640, 3)
     assert image[int(round(v)), int(round(u))].astype(int).sum() < 3 * 240  # not the white table
+
+
+def test_renders_filter_textures_anisotropically(perceived):
+    sim, _, _ = perceived
+    from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
+
+    sim.render("side")  # binds the cell's GL context
+    context = sim.env.sim._render_context_offscreen
+    assert enable_anisotropic_filtering(sim.env.sim.model._model, context.con) >= len(
+        sim.scene_sample.objects
+    )
+
+
+def test_the_curved_clorox_bottle_is_found_by_its_relief():
+    # setup_f seed 0: the jug lies on the table; its top is two cylinders, not a plane.
+    cell = load_cell("cell_configs/setup_f.yaml")
+    database = build_reference_database(cell)
+    assert "+z" in database.entry("clorox_bottle").reliefs_m
+    assert not database.entry("kelloggs_box").reliefs_m  # a box is its own cuboid
+    with SimCell(cell, 0, render=True) as sim:
+        report = perceive_scene(sim, database).report
+    item = next(o for o in report["objects"] if o["name"] == "item")
+    assert item["found"], item
+    assert item["position_error_mm"] < 5.0 and item["angle_error_deg"] < 2.0, item
 
 
 def test_random_box_textures_do_not_depend_on_the_seed():
