@@ -97,9 +97,26 @@ def _object_table(report: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+def _step_table(report: dict[str, Any]) -> str:
+    rows = [f"  {'step':<10} {'status':<11} {'attempts':>8}  fallbacks / parameters"]
+    for step in report["steps"]:
+        params = ", ".join(f"{k}={v:g}" for k, v in (step["params"] or {}).items())
+        fallbacks = f"fallbacks {step['fallbacks']}; " if step["fallbacks"] else ""
+        rows.append(f"  {step['skill']:<10} {step['status']:<11} {step['attempts']:>8}  {fallbacks}{params}")
+    return "\n".join(rows)
+
+
 def command_run(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    import py_trees
+
     from executive.run_report import trials_report, write_json_atomically
-    from executive.runner import UnsupportedCellError, run_trials
+    from executive.runner import UnsupportedCellError
+    from executive.tree.compiler import compile_tree
+    from executive.tree.runner import RunOptions, run_tree_trials
+    from executive.tree.video import VideoError
 
     try:
         cell = load_cell(args.cell)
@@ -108,48 +125,131 @@ def command_run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     seed = cell.config.seed if args.seed is None else args.seed
     seeds = [seed + offset for offset in range(args.trials or 1)]
+    mode = "heuristic" if args.heuristic else "planned"
+    print(f"compiled tree ({mode}):")
+    print(py_trees.display.ascii_tree(compile_tree(cell.config, mode=mode)))
 
     def show(report: dict[str, Any]) -> None:
         verdict = "SUCCESS" if report["success"] else "FAILED"
         print(f"{report['cell']} seed {report['seed']}: {verdict} ({report['duration_s']:.2f} s)")
+        print(_step_table(report))
         print(_object_table(report))
+        if report["operator_request"]:
+            print(f"  operator request: {report['operator_request']}")
         for note in report["notes"]:
             print(f"  note: {note}")
 
     from executive.backends.sim.cell import SimulationError
     from executive.backends.sim.scene_sampling import SceneError
 
-    def show_step(entry: dict[str, Any]) -> None:
-        params = ", ".join(f"{k}={v:g}" for k, v in entry["params"].items())
-        reason = f" ({entry['reason']})" if entry["reason"] else ""
-        planned = (
-            f"  plan {entry['plan_time_s']:.1f} s ({entry['plan']['candidates']} candidates), "
-            f"predicted {entry['predicted_error_mm']:.1f} mm, achieved {entry['achieved_error_mm']:.1f} mm from goal"
-            if entry.get("plan")
-            else ""
-        )
-        print(f"  {entry['skill']:<9} {entry['status']:<9} {params}  {entry['robot_time_s']:.1f} s{planned}{reason}")
+    stop_event = threading.Event()
 
+    def request_stop(signum, frame) -> None:
+        if stop_event.is_set():
+            raise KeyboardInterrupt  # a second Ctrl-C: stop at once
+        print("interrupt: halting the tree after this tick (Ctrl-C again to quit at once)", file=sys.stderr)
+        stop_event.set()
+
+    options = RunOptions(
+        heuristic=args.heuristic,
+        log_path=args.log,
+        video_path=args.video,
+        stop_event=stop_event,
+        on_line=lambda line: print(line, flush=True),
+        on_report=show,
+    )
+    previous_handler = signal.signal(signal.SIGINT, request_stop)
     try:
-        reports = run_trials(cell, seeds, heuristic=args.heuristic, on_report=show, on_step=show_step)
+        reports = run_tree_trials(cell, seeds, options)
     except UnsupportedCellError as error:
         print(f"error: {cell.path}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except SceneError as error:
         print(f"error: {cell.path}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except VideoError as error:
+        print(f"error: --video: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except SimulationError as error:
         print(f"error: {cell.path}: simulation: {error}", file=sys.stderr)
+        return EXIT_TASK_FAILED
+    finally:
+        signal.signal(signal.SIGINT, previous_handler)
+    if not reports:
+        print("interrupted before the first run", file=sys.stderr)
         return EXIT_TASK_FAILED
     payload = trials_report(reports) if args.trials else reports[0]
     if args.trials:
         print(
-            f"success rate: {payload['success_rate']:.2f} over {len(reports)} seeds ({seeds[0]}..{seeds[-1]})"
+            f"success rate: {payload['success_rate']:.2f} over {len(reports)} seeds ({seeds[0]}..{seeds[len(reports) - 1]})"
         )
     if args.report:
         write_json_atomically(args.report, payload)
         print(f"report written to {args.report}")
+    if args.log:
+        print(f"run log written to {args.log} (executive replay {args.log})")
+    if args.video:
+        print(f"video written to {args.video}")
     return EXIT_SUCCESS if all(report["success"] for report in reports) else EXIT_TASK_FAILED
+
+
+def command_tree(args: argparse.Namespace) -> int:
+    import shutil
+
+    import py_trees
+
+    from executive.tree.compiler import compile_tree
+
+    try:
+        cell = load_cell(args.cell)
+    except ConfigError as error:
+        _print_problems(error)
+        return EXIT_BAD_INPUT
+    root = compile_tree(cell.config, mode="heuristic" if args.heuristic else "planned")
+    if args.format == "ascii":
+        print(py_trees.display.ascii_tree(root), end="")
+        return EXIT_SUCCESS
+    try:
+        import pydot  # noqa: F401 - py_trees' dot export needs it
+    except ImportError:
+        print("error: --format dot/png needs the pydot package, which is not installed", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    graph = py_trees.display.dot_tree(root)
+    if args.format == "dot":
+        print(graph.to_string(), end="")
+        return EXIT_SUCCESS
+    if shutil.which("dot") is None:
+        print(
+            "error: --format png needs Graphviz's 'dot' program on PATH (not found); "
+            "use --format dot and render it elsewhere",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    out = args.out or Path(f"{cell.config.cell_id}_tree.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    graph.write_png(str(out))
+    print(f"tree written to {out}")
+    return EXIT_SUCCESS
+
+
+def command_replay(args: argparse.Namespace) -> int:
+    from executive.tree.run_log import LogError, format_record, read_log
+
+    try:
+        for record in read_log(args.log):
+            if record["event"] == "start":
+                print(
+                    f"== {record['cell']} seed {record['seed']} ({record['mode']}), started {record['wall_clock']} =="
+                )
+                if args.tree:
+                    print(record["tree"])
+                continue
+            for line in format_record(record, blackboard=args.blackboard):
+                print(line)
+    except LogError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_SUCCESS
 
 
 def _pose_rows(scene) -> list[dict[str, Any]]:
@@ -311,7 +411,9 @@ def command_demo_record(args: argparse.Namespace) -> int:
     steps = {step.skill: step for step in cell.config.skills}
     chosen = [name for name in ("sweep", "push", "transport") if getattr(args, name) is not None]
     if not chosen:
-        print("error: give the parameters of at least one skill (--sweep, --push, --transport)", file=sys.stderr)
+        print(
+            "error: give the parameters of at least one skill (--sweep, --push, --transport)", file=sys.stderr
+        )
         return EXIT_BAD_INPUT
     parameters = {}
     for name in chosen:
@@ -484,7 +586,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--report", type=Path, help="write the run report as JSON")
     run.add_argument("--heuristic", action="store_true", help="run the skills with heuristic parameters")
+    run.add_argument(
+        "--log", type=Path, metavar="PATH", help="write the run log (JSON lines) for executive replay"
+    )
+    run.add_argument("--video", type=Path, metavar="PATH", help="write an MP4 of the side camera")
     run.set_defaults(handler=command_run)
+
+    tree = commands.add_parser("tree", help="show the behavior tree a cell compiles to, without running it")
+    tree.add_argument("cell", type=Path, metavar="CELL.yaml")
+    tree.add_argument("--format", choices=["ascii", "dot", "png"], default="ascii")
+    tree.add_argument("--heuristic", action="store_true", help="the tree of a --heuristic run")
+    tree.add_argument("--out", type=Path, help="png file (default: CELL_ID_tree.png)")
+    tree.set_defaults(handler=command_tree)
+
+    replay = commands.add_parser("replay", help="print a run log (executive run --log) tick by tick")
+    replay.add_argument("log", type=Path, metavar="LOG")
+    replay.add_argument("--blackboard", action="store_true", help="also print each blackboard write")
+    replay.add_argument("--tree", action="store_true", help="also print the compiled tree")
+    replay.set_defaults(handler=command_replay)
 
     skill = commands.add_parser("skill", help="run one primitive and show its key poses and effect")
     skill.add_argument("cell", type=Path, metavar="CELL.yaml")

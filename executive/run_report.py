@@ -6,7 +6,8 @@ Keys (all always present): ``success`` (bool, from the success check only), ``se
 until goals exist); ``steps``: per skill step ``skill``, ``params``, ``status``,
 ``attempts``, ``fallbacks`` (what ran), ``plan_time_s``, ``predicted_error_mm``,
 ``achieved_error_mm`` (null where not applicable); ``operator_request`` (null, or why the run
-stopped for a person). ``--trials`` wraps reports as ``{"trials": [...], "success_rate": x}``.
+stopped for a person); ``interrupted`` (null, or the ``node``, ``step`` and ``tick`` a stop
+request preempted). ``--trials`` wraps reports as ``{"trials": [...], "success_rate": x}``.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def build_report(
     steps: list[dict[str, Any]],
     operator_request: str | None = None,
     notes: list[str] | None = None,
+    interrupted: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assembles one run's report.
 
@@ -62,6 +64,7 @@ def build_report(
         steps: One entry per configured skill step (see :func:`not_run_step`).
         operator_request: Why the run stopped for a person, if it did.
         notes: Free-text remarks for people (not part of the contract).
+        interrupted: What a stop request preempted, if one did.
     """
     return {
         "report_version": REPORT_VERSION,
@@ -84,6 +87,7 @@ def build_report(
         ],
         "steps": steps,
         "operator_request": operator_request,
+        "interrupted": interrupted,
         "notes": notes or [],
     }
 

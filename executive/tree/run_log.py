@@ -1,0 +1,189 @@
+"""What happened at each tick: the status changes and blackboard writes, live and in a log.
+
+:class:`TickWatcher` is a py_trees visitor: after each tick it reports the leaves that ran
+(a leaf ticked while already terminal was re-initialised, so it ran again), every node
+whose status changed (preempted nodes included) and every blackboard key whose value was
+replaced. :class:`RunLog` writes those records as JSON lines; :func:`format_record` turns a
+record into the lines ``executive run`` prints and ``executive replay`` prints again.
+
+Log lines (JSON objects, one per line, each with ``event``):
+
+- ``start``: ``cell``, ``seed``, ``mode``, ``tree`` (the ASCII tree), ``wall_clock`` (ISO 8601).
+- ``tick``: ``tick``, ``wall_s`` (since the run started), ``robot_time_s``, ``changes`` (a
+  list of ``node``, ``path``, ``leaf``, ``from``, ``to``, ``feedback``) and ``blackboard``
+  (key -> one-line summary of its new value). Ticks that changed nothing are not written.
+- ``end``: ``tick``, ``wall_s``, ``status`` (the root's), ``success``, ``interrupted``,
+  ``operator_request``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import py_trees
+from py_trees.common import Status
+
+from executive.success_check import SuccessReport
+from skills.scene import SceneState
+
+LOG_VERSION = 1
+
+
+class LogError(Exception):
+    """A run log that cannot be read."""
+
+
+def summarise_value(value: Any) -> str:
+    """One line describing a blackboard value."""
+    if hasattr(value, "summary"):
+        return value.summary()
+    if isinstance(value, SceneState):
+        return f"scene at robot time {value.time_s:.2f} s"
+    if isinstance(value, SuccessReport):
+        failing = [v.name for v in value.objects if not v.success]
+        return "success" if value.success else f"failed ({', '.join(failing)})"
+    return str(value)
+
+
+def node_path(node: py_trees.behaviour.Behaviour) -> str:
+    """Names from the root down to ``node``, joined by ``/``."""
+    names = []
+    while node is not None:
+        names.append(node.name)
+        node = node.parent
+    return "/".join(reversed(names))
+
+
+class TickWatcher(py_trees.visitors.VisitorBase):
+    """Collects, per tick, the leaves that ran, the status changes and the blackboard writes.
+
+    Add it with ``tree.visitors.append(watcher)``, then call :meth:`changes` after each tick.
+    """
+
+    def __init__(self, root: py_trees.behaviour.Behaviour):
+        super().__init__(full=False)
+        self.root = root
+        self._visited: dict[Any, py_trees.behaviour.Behaviour] = {}
+        self._previous = {node.id: node.status for node in root.iterate()}
+        self._values: dict[str, Any] = {}
+
+    def initialise(self) -> None:
+        """Called by the tree at the start of each tick."""
+        self._visited = {}
+
+    def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
+        """Called by the tree for every node ticked."""
+        self._visited[behaviour.id] = behaviour
+
+    def changes(self) -> tuple[list[dict[str, Any]], dict[str, str]]:
+        """The status changes and blackboard writes since the last call."""
+        changes = []
+        for node in self.root.iterate():
+            before, now = self._previous.get(node.id, Status.INVALID), node.status
+            is_leaf = not node.children
+            ran_again = (
+                is_leaf
+                and node.id in self._visited
+                and now in (Status.SUCCESS, Status.FAILURE)
+                and not getattr(node, "reticked_every_tick", False)
+            )
+            if before != now or ran_again:
+                changes.append(
+                    {
+                        "node": node.name,
+                        "path": node_path(node),
+                        "leaf": is_leaf,
+                        "from": before.name,
+                        "to": now.name,
+                        "feedback": node.feedback_message or "",
+                    }
+                )
+            self._previous[node.id] = now
+        written = {}
+        for key, value in py_trees.blackboard.Blackboard.storage.items():
+            if self._values.get(key, _UNSET) is not value:
+                written[key] = summarise_value(value)
+                self._values[key] = value
+        return changes, written
+
+
+_UNSET = object()
+
+
+class RunLog:
+    """Writes a run log (JSON lines), flushing each line so a crash keeps what happened."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream: IO[str] = self.path.open("w", encoding="utf-8")
+
+    def write(self, record: dict[str, Any]) -> None:
+        """Appends one record."""
+        self._stream.write(json.dumps({"log_version": LOG_VERSION, **record}) + "\n")
+        self._stream.flush()
+
+    def close(self) -> None:
+        """Closes the file."""
+        self._stream.close()
+
+
+def read_log(path: str | Path) -> Iterator[dict[str, Any]]:
+    """The records of a run log, in order.
+
+    Raises:
+        LogError: The file is missing or a line is not a log record.
+    """
+    path = Path(path)
+    try:
+        stream = path.open(encoding="utf-8")
+    except OSError as error:
+        raise LogError(f"{path}: {error.strerror}") from None
+    with stream:
+        for number, line in enumerate(stream, start=1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError as error:
+                raise LogError(f"{path}:{number}: not JSON ({error.msg})") from None
+            if not isinstance(record, dict) or record.get("event") not in ("start", "tick", "end"):
+                raise LogError(f"{path}:{number}: not a run-log record (no 'event' start/tick/end)")
+            yield record
+
+
+def _printed(change: dict[str, Any]) -> bool:
+    """Leaves that ran or ended, and leaves preempted while running."""
+    if not change["leaf"]:
+        return False
+    return change["to"] != "INVALID" or change["from"] == "RUNNING"
+
+
+def format_record(record: dict[str, Any], *, blackboard: bool = False) -> list[str]:
+    """The lines people see for one log record (``executive run`` and ``executive replay``)."""
+    event = record["event"]
+    if event == "start":
+        return [f"== {record['cell']} seed {record['seed']} ({record['mode']}) =="]
+    if event == "end":
+        interrupted = record.get("interrupted")
+        tail = f", interrupted in {interrupted['node']}" if interrupted else ""
+        verdict = "SUCCESS" if record["success"] else "FAILED"
+        return [
+            f"tick {record['tick']:5d}  root {record['status']}: {verdict} after {record['wall_s']:.1f} s{tail}"
+        ]
+    lines = []
+    prefix = f"tick {record['tick']:5d} [{record['robot_time_s']:6.2f} s]"
+    for change in record["changes"]:
+        if not _printed(change):
+            continue
+        status = change["to"] if change["to"] != "INVALID" else "preempted"
+        feedback = f"  {change['feedback']}" if change["feedback"] and change["to"] != "RUNNING" else ""
+        if change["to"] == "RUNNING" and change["feedback"].startswith("planning"):
+            feedback = ""
+        lines.append(f"{prefix}  {change['node']}: {status}{feedback}")
+    if blackboard:
+        lines.extend(f"{prefix}    {key} = {value}" for key, value in record["blackboard"].items())
+    return lines

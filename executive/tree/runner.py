@@ -1,0 +1,301 @@
+"""Running a cell through its compiled behavior tree on the simulated cell.
+
+Per seed: reset the simulator, bind the services (robot, ground-truth perception, the
+planner for planned runs), compile the tree, ``setup(services=...)``, then tick until the
+root ends. Planning ticks sleep briefly (the planner works in its thread); execution ticks
+advance the simulator one control step each. A stop request (Ctrl-C, or any caller setting
+``stop_event``) halts the tree between ticks: the running leaf is preempted (an execution
+cancels its robot goal, a plan is abandoned), the robot is stopped, and the report says
+what was interrupted. The success check is always applied for real.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+from executive.config.loading import LoadedCell
+from executive.run_report import build_report, not_run_step
+from executive.runner import _fill_goal_errors, check_supported, load_planner_parts
+from executive.success_check import check_success
+from executive.tree import keys
+from executive.tree.compiler import Mode, compile_tree
+from executive.tree.records import StepRecord
+from executive.tree.run_log import RunLog, TickWatcher, format_record
+from executive.tree.services import CellServices, TreeServices
+from executive.tree.skill_leaves import PlanSkill
+
+PLAN_POLL_PERIOD_S = 0.05  # while only a planner thread works, tick at this period
+VIDEO_CAMERA = "side"  # the camera ``--video`` records (the first camera if the cell has none)
+
+
+@dataclass
+class RunOptions:
+    """How to run.
+
+    Attributes:
+        heuristic: Heuristic parameters instead of the planner.
+        log_path: Write the run log (JSON lines) here.
+        video_path: Write an MP4 of the side camera here.
+        budget_scale: Multiplies every plan's samples.
+        stop_event: Set it (from a signal handler or another thread) to preempt the run.
+        wrap_services: Test hook: wraps the services the leaves get (e.g. to inject a
+            deliberately bad parameter set).
+        on_line: Called with each line of tick output.
+        on_report: Called with each run's report.
+    """
+
+    heuristic: bool = False
+    log_path: Path | None = None
+    video_path: Path | None = None
+    budget_scale: float = 1.0
+    stop_event: threading.Event = field(default_factory=threading.Event)
+    wrap_services: Callable[[CellServices], TreeServices] | None = None
+    on_line: Callable[[str], None] = lambda line: None
+    on_report: Callable[[dict[str, Any]], None] = lambda report: None
+
+
+def compiled_mode(options: RunOptions) -> Mode:
+    """The compiler mode of these options."""
+    return "heuristic" if options.heuristic else "planned"
+
+
+def step_entry(record: StepRecord | None, skill: str, *, interrupted: bool) -> dict[str, Any]:
+    """A step's report entry from its record (every key of the run-report contract)."""
+    if record is None or record.status == "not_run":
+        return not_run_step(skill)
+    status = record.status
+    if status == "running":
+        status = "interrupted" if interrupted else "failed"
+    return {
+        "skill": skill,
+        "params": record.params,
+        "status": status,
+        "attempts": record.attempts,
+        "fallbacks": list(record.fallbacks),
+        "plan_time_s": record.plan_time_s,
+        "predicted_error_mm": record.predicted_error_mm,
+        "achieved_error_mm": record.achieved_error_mm,
+        "reason": None if status == "succeeded" else record.reason,
+        "checks": record.checks,
+        "robot_time_s": record.robot_time_s,
+        "history": list(record.history),
+    }
+
+
+def run_tree_trials(
+    cell: LoadedCell, seeds: list[int], options: RunOptions | None = None
+) -> list[dict[str, Any]]:
+    """Runs ``cell`` once per seed through its behavior tree (one simulator, reset per seed).
+
+    Args:
+        cell: A validated, supported cell.
+        seeds: Scene seeds, in order.
+        options: See :class:`RunOptions`.
+
+    Returns:
+        One run report per seed that ran (an interrupted run is the last).
+
+    Raises:
+        executive.runner.UnsupportedCellError: The cell needs what this build lacks.
+    """
+    from executive.backends.sim.cell import SimCell  # robosuite import is slow: only when running
+    from executive.backends.sim.robot import SimRobot
+
+    options = options or RunOptions()
+    check_supported(cell)
+    planned = None if options.heuristic else load_planner_parts(cell)
+    log = RunLog(options.log_path) if options.log_path else None
+    video = None
+    reports: list[dict[str, Any]] = []
+    sim: SimCell | None = None
+    try:
+        for seed in seeds:
+            if options.stop_event.is_set():
+                break
+            if sim is None:
+                sim = SimCell(cell, seed, render=options.video_path is not None)
+            else:
+                sim.reset(seed)
+            if options.video_path is not None and video is None:
+                video = _open_video(cell, options.video_path)
+            robot = SimRobot(sim)
+            planner = None
+            if planned is not None:
+                from executive.skill_planning import SkillPlanner
+                from executive.skill_runner import CellSkills
+
+                planner = SkillPlanner(cell, CellSkills(cell, robot, sim.state), *planned)
+            services: TreeServices = CellServices(
+                cell, robot, sim.state, planner=planner, seed=seed, budget_scale=options.budget_scale
+            )
+            if options.wrap_services is not None:
+                services = options.wrap_services(services)
+            report = _run_one(cell, sim, services, planner, seed, options, log, video)
+            reports.append(report)
+            options.on_report(report)
+            if report["interrupted"] is not None:
+                break
+    finally:
+        if log is not None:
+            log.close()
+        if video is not None:
+            video.close()
+        if sim is not None:
+            sim.close()
+    return reports
+
+
+def _open_video(cell: LoadedCell, path: Path):
+    from executive.tree.video import CameraVideo
+
+    camera = next((c for c in cell.config.cameras if c.name == VIDEO_CAMERA), cell.config.cameras[0])
+    return CameraVideo(path, *camera.resolution_px), camera.name
+
+
+def _run_one(cell, sim, services, planner, seed, options: RunOptions, log, video) -> dict[str, Any]:
+    config = cell.config
+    started = time.perf_counter()
+    keys.clear()
+    root = compile_tree(config, mode=compiled_mode(options))
+    tree = py_trees.trees.BehaviourTree(root)
+    watcher = TickWatcher(root)
+    tree.visitors.append(watcher)
+    tree.setup(services=services)
+    emit = options.on_line
+    start_record = {
+        "event": "start",
+        "cell": config.cell_id,
+        "seed": seed,
+        "mode": compiled_mode(options),
+        "tree": py_trees.display.ascii_tree(root),
+        "wall_clock": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+    if log is not None:
+        log.write(start_record)
+    for line in format_record(start_record):
+        emit(line)
+    next_frame_s = 0.0
+    interrupted = None
+    tick = 0
+    while root.status not in (Status.SUCCESS, Status.FAILURE):
+        if options.stop_event.is_set():
+            interrupted = _interrupt(tree, services, tick)
+            changes, written = watcher.changes()
+            _publish(log, emit, tick, started, services, changes, written)
+            break
+        tick += 1
+        tree.tick()
+        changes, written = watcher.changes()
+        _publish(log, emit, tick, started, services, changes, written)
+        if video is not None and sim.data.time >= next_frame_s:
+            writer, camera = video
+            writer.add(sim.render(camera))
+            next_frame_s = sim.data.time + 1.0 / writer.fps
+        tip = tree.tip()
+        if isinstance(tip, PlanSkill) and tip.status == Status.RUNNING:
+            # Nothing moves while the planner thinks: do not spin a core on empty ticks.
+            options.stop_event.wait(PLAN_POLL_PERIOD_S)
+    report = _report(cell, sim, services, planner, seed, root, started, interrupted)
+    end_record = {
+        "event": "end",
+        "tick": tick,
+        "wall_s": round(time.perf_counter() - started, 4),
+        "status": root.status.name,
+        "success": report["success"],
+        "interrupted": interrupted,
+        "operator_request": report["operator_request"],
+    }
+    if log is not None:
+        log.write(end_record)
+    for line in format_record(end_record):
+        emit(line)
+    tree.shutdown()
+    return report
+
+
+def _interrupt(tree: py_trees.trees.BehaviourTree, services: TreeServices, tick: int) -> dict[str, Any]:
+    """Halts the tree between ticks: preempts the running leaf, then stops the robot."""
+    tip = tree.tip()
+    running = tip if tip is not None and tip.status == Status.RUNNING else None
+    what = {
+        "node": running.name if running is not None else None,
+        "step": getattr(running, "step", None),
+        "tick": tick,
+    }
+    tree.root.stop(Status.INVALID)
+    services.stop_robot()
+    return what
+
+
+def _publish(log, emit, tick, started, services, changes, written) -> None:
+    if not changes and not written:
+        return
+    record = {
+        "event": "tick",
+        "tick": tick,
+        "wall_s": round(time.perf_counter() - started, 4),
+        "robot_time_s": round(services.robot_state().time_s, 3),
+        "changes": changes,
+        "blackboard": written,
+    }
+    if log is not None:
+        log.write(record)
+    for line in format_record(record):
+        emit(line)
+
+
+def _report(cell, sim, services, planner, seed, root, started, interrupted) -> dict[str, Any]:
+    config = cell.config
+    client = py_trees.blackboard.Client(name="report")
+    for key in (keys.OPERATOR_REQUEST, keys.STOP_REASON, keys.ABORT_REASON, keys.LAST_PLAN):
+        keys.register(client, key, write=False)
+    steps = []
+    for step in config.skills:
+        record_key = keys.STEP_RECORD.of(step.skill)
+        keys.register(client, record_key, write=False)
+        steps.append(
+            step_entry(keys.read(client, record_key), step.skill, interrupted=interrupted is not None)
+        )
+    scene = sim.state()
+    verdict = check_success(
+        scene, max_tilt_deg=config.success.max_tilt_deg, in_shelf_margin_m=config.success.in_shelf_margin_m
+    )
+    operator_request = keys.read(client, keys.OPERATOR_REQUEST)
+    stop_reason = keys.read(client, keys.STOP_REASON)
+    if operator_request is None and stop_reason is not None:
+        operator_request = f"{stop_reason}; the tree stopped and the robot is holding still"
+    specs = {placed.spec.name: placed.spec for placed in sim.scene_sample.objects}
+    notes = []
+    if not sim.last_reset.settled:
+        notes.append(f"objects still moved after {sim.last_reset.settle_steps} settle steps")
+    abort_reason = keys.read(client, keys.ABORT_REASON)
+    if abort_reason is not None:
+        notes.append(f"aborted: {abort_reason}")
+    if interrupted is not None:
+        notes.append(f"interrupted at tick {interrupted['tick']} in {interrupted['node']}")
+    report = build_report(
+        config=config,
+        seed=seed,
+        duration_s=time.perf_counter() - started,
+        verdict=verdict,
+        kinds={name: spec.kind for name, spec in specs.items()},
+        roles={name: spec.role for name, spec in specs.items()},
+        steps=steps,
+        operator_request=operator_request,
+        notes=notes,
+        interrupted=interrupted,
+    )
+    report["tree_status"] = root.status.name
+    last_plan = keys.read(client, keys.LAST_PLAN)
+    if planner is not None and last_plan is not None and last_plan.problem is not None:
+        _fill_goal_errors(report, planner, last_plan.problem, scene)
+    return report

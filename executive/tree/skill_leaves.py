@@ -1,0 +1,342 @@
+"""The leaves of one skill attempt: PerceiveScene -> PlanSkill -> ExecuteSkill -> VerifySkill.
+
+None of them blocks a tick. Planning runs in a worker thread that ``initialise`` starts and
+``update`` polls; execution sends its goal in ``initialise``, polls the robot once per
+``update`` and cancels the goal in ``terminate`` when preempted (new status INVALID).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from concurrent.futures import Future
+from typing import Any
+
+from py_trees.common import Status
+
+from executive.tree import keys
+from executive.tree.leaf import CellLeaf
+from executive.tree.records import ExecutionResult, PlannedParameters, SkillRequest, Verification
+from skills.execution import ExecutionState
+from skills.parameter_spaces import ParameterError
+
+PLAN_SEED_STRIDE = 1000  # attempt k of a step plans with seed run_seed + k * this
+WALL_TIMEOUT_FACTOR = 3.0  # wall-clock watchdog: this many times T_skl plus ...
+WALL_TIMEOUT_MARGIN_S = 10.0  # ... this, for a robot whose clock stops (a real arm that hangs)
+
+
+def start_in_thread(function, *args: Any, name: str) -> Future:
+    """Runs ``function(*args)`` in a daemon thread; its result arrives in the returned future.
+
+    NB: a daemon thread, not a ThreadPoolExecutor: a preempted plan cannot be stopped
+    mid-batch, and a pool's worker would hold up the interpreter's exit until it finished.
+    The abandoned result is dropped.
+    """
+    future: Future = Future()
+
+    def work() -> None:
+        if not future.set_running_or_notify_cancel():
+            return
+        try:
+            future.set_result(function(*args))
+        except BaseException as error:  # noqa: BLE001 - handed to the leaf, which fails
+            future.set_exception(error)
+
+    threading.Thread(target=work, name=name, daemon=True).start()
+    return future
+
+
+class PerceiveScene(CellLeaf):
+    """Writes the current scene (ground truth in sim, vision later) to ``/cell/scene``.
+
+    Args:
+        name: Node name.
+        step: The configured step it belongs to.
+    """
+
+    def __init__(self, name: str, step: str):
+        super().__init__(name, step, writes=(keys.SCENE,))
+
+    def update(self) -> Status:
+        """Called every tick while selected; perceives once (fast). Never moves the robot."""
+        try:
+            scene = self.services.perceive()
+        except Exception as error:  # noqa: BLE001 - a perception failure fails the attempt
+            self.feedback_message = f"perception failed: {error}"
+            return Status.FAILURE
+        self.write(keys.SCENE, scene)
+        self.feedback_message = (
+            f"{sum(1 for obj in scene.objects if obj.dynamic)} objects at t={scene.time_s:.2f} s"
+        )
+        return Status.SUCCESS
+
+
+class PlanSkill(CellLeaf):
+    """Chooses parameters for the next execution: the planner (in a thread) or the heuristic.
+
+    Writes ``/steps/<step>/parameters``; planner results also go to ``/cell/last_plan``.
+
+    Args:
+        name: Node name.
+        step: The configured step it belongs to.
+        request: What to plan (skill, source, bounds, budget).
+    """
+
+    def __init__(self, name: str, step: str, request: SkillRequest):
+        super().__init__(
+            name,
+            step,
+            reads=(keys.SCENE,),
+            writes=(keys.STEP_PARAMETERS.of(step), keys.LAST_PLAN),
+        )
+        self.request = request
+        self._future: Future | None = None
+        self._started_s = 0.0
+
+    def initialise(self) -> None:
+        """Called when the leaf starts (each attempt): starts planning in a worker thread.
+
+        Must never wait for the plan. Heuristic parameters are computed in ``update``.
+        """
+        self._future = None
+        self._started_s = time.monotonic()
+        if self.request.source == "planner":
+            scene = self.read(keys.SCENE)
+            # A different seed per attempt: a re-plan must not repeat the plan that failed.
+            seed = self.services.seed + PLAN_SEED_STRIDE * max(0, self.record().attempts - 1)
+            self._future = start_in_thread(
+                self.services.plan, self.request, scene, seed, name=f"plan {self.request.skill}"
+            )
+
+    def update(self) -> Status:
+        """Called every tick: RUNNING while the planner works, then SUCCESS or FAILURE."""
+        if self.request.source == "heuristic":
+            try:
+                planned = self.services.heuristic(self.request, self.read(keys.SCENE))
+            except Exception as error:  # noqa: BLE001
+                return self._fail(f"heuristic failed: {error}")
+            return self._succeed(planned)
+        assert self._future is not None
+        if not self._future.done():
+            self.feedback_message = f"planning ({time.monotonic() - self._started_s:.1f} s)"
+            return Status.RUNNING
+        error = self._future.exception()
+        if error is not None:
+            return self._fail(f"planning failed: {type(error).__name__}: {error}")
+        return self._succeed(self._future.result())
+
+    def terminate(self, new_status: Status) -> None:
+        """Called when the leaf ends or is preempted: abandons an unfinished plan.
+
+        Must never wait for the planning thread.
+        """
+        if new_status == Status.INVALID and self._future is not None and not self._future.done():
+            self._future.cancel()
+            self.feedback_message = "planning abandoned (preempted)"
+        self._future = None
+
+    def _succeed(self, planned: PlannedParameters) -> Status:
+        self.write(keys.STEP_PARAMETERS.of(self.step), planned)
+        if planned.source == "planner":
+            self.write(keys.LAST_PLAN, planned)
+        if planned.skill == self.step:
+            self.update_record(
+                params={name: round(value, 5) for name, value in planned.parameters.items()},
+                plan_time_s=None if planned.plan_time_s is None else round(planned.plan_time_s, 3),
+                predicted_error_mm=None
+                if planned.predicted_error_mm is None
+                else round(planned.predicted_error_mm, 2),
+            )
+        self.feedback_message = planned.summary()
+        return Status.SUCCESS
+
+    def _fail(self, reason: str) -> Status:
+        self.feedback_message = reason
+        self.update_record(reason=reason)
+        self.note_history(f"{self.name}: {reason}")
+        return Status.FAILURE
+
+
+class ExecuteSkill(CellLeaf):
+    """Runs the planned parameters on the robot: goal in ``initialise``, poll per tick.
+
+    Fails on the execution's own failure, on T_skl (``max_duration_s``, robot clock) and on a
+    wall-clock watchdog; writes ``/steps/<step>/execution``.
+
+    Args:
+        name: Node name.
+        step: The configured step it belongs to.
+        request: The skill and its T_skl.
+    """
+
+    def __init__(self, name: str, step: str, request: SkillRequest):
+        super().__init__(
+            name, step, reads=(keys.STEP_PARAMETERS.of(step),), writes=(keys.STEP_EXECUTION.of(step),)
+        )
+        self.request = request
+        self._execution = None
+        self._start_error: str | None = None
+
+    def initialise(self) -> None:
+        """Called when the leaf starts: builds the execution and sends the first goal.
+
+        Must never wait for the motion. A start that fails (bad parameters, a faulted
+        robot) is reported by the first ``update``.
+        """
+        self._execution, self._start_error, self._before = None, None, None
+        planned: PlannedParameters | None = self.read(keys.STEP_PARAMETERS.of(self.step))
+        if planned is None or planned.skill != self.request.skill:
+            self._start_error = f"no {self.request.skill} parameters on the blackboard"
+            return
+        try:
+            self._before = self.services.perceive()
+            self._execution = self.services.execution(self.request, planned.parameters)
+            self._robot_start_s = self.services.robot_state().time_s
+            self._wall_start_s = time.monotonic()
+            self._execution.start()
+        except (ParameterError, RuntimeError, ValueError) as error:
+            self._execution = None
+            self._start_error = f"could not start: {error}"
+
+    def update(self) -> Status:
+        """Called every tick: polls the robot once (the sim advances one control step)."""
+        if self._start_error is not None:
+            return self._finish("failed", self._start_error, 0.0)
+        state = self._execution.tick()
+        robot_elapsed_s = self.services.robot_state().time_s - self._robot_start_s
+        if state is ExecutionState.RUNNING:
+            wall_elapsed_s = time.monotonic() - self._wall_start_s
+            wall_limit_s = WALL_TIMEOUT_FACTOR * self.request.max_duration_s + WALL_TIMEOUT_MARGIN_S
+            if robot_elapsed_s > self.request.max_duration_s or wall_elapsed_s > wall_limit_s:
+                self._execution.cancel()
+                self.services.stop_robot()
+                reason = (
+                    f"timed out: {robot_elapsed_s:.1f} s robot time > max_duration_s {self.request.max_duration_s:g} s"
+                    if robot_elapsed_s > self.request.max_duration_s
+                    else f"timed out: {wall_elapsed_s:.1f} s wall time (robot clock stalled)"
+                )
+                return self._finish("timed_out", reason, robot_elapsed_s)
+            reached = self._execution.record.reached
+            self.feedback_message = f"{robot_elapsed_s:.1f} s" + (
+                f", reached '{reached[-1][0]}'" if reached else ""
+            )
+            return Status.RUNNING
+        outcome = {ExecutionState.SUCCEEDED: "succeeded", ExecutionState.CANCELED: "canceled"}.get(
+            state, "failed"
+        )
+        return self._finish(outcome, self._execution.record.reason, robot_elapsed_s)
+
+    def terminate(self, new_status: Status) -> None:
+        """Called when the leaf ends or is preempted: a preempted leaf cancels its goal.
+
+        Must never wait for the robot.
+        """
+        if new_status == Status.INVALID and self._execution is not None:
+            if self._execution.state is ExecutionState.RUNNING:
+                self._execution.cancel()
+                self.feedback_message = "preempted: robot goal canceled"
+                self.update_record(reason=f"interrupted during {self.name}")
+        self._execution = None
+
+    def _finish(self, outcome: str, reason: str | None, robot_time_s: float) -> Status:
+        after = self.services.perceive()
+        hang = None if self._execution is None else self._execution.record.hang_length_m
+        result = ExecutionResult(
+            skill=self.request.skill,
+            outcome=outcome,
+            reason=reason,
+            robot_time_s=robot_time_s,
+            before=self._before,
+            after=after,
+            hang_length_m=hang,
+        )
+        self.write(keys.STEP_EXECUTION.of(self.step), result)
+        if self.request.skill == self.step:
+            self.update_record(robot_time_s=round(robot_time_s, 3))
+        self.feedback_message = result.summary()
+        if outcome == "succeeded":
+            return Status.SUCCESS
+        self.update_record(reason=f"{self.request.skill}: {reason}")
+        self.note_history(f"{self.name}: {result.summary()}")
+        return Status.FAILURE
+
+
+class VerifySkill(CellLeaf):
+    """Checks that the skill did what it was for, against the cell's thresholds.
+
+    sweep: the shelf objects' mean tilt went down (their worst tilt against ``max_tilt_deg``
+    is reported; the cell's success check applies it); push: the item overhangs the table
+    edge enough to grasp; transport: the item inside the shelf (within ``in_shelf_margin_m``),
+    within ``max_tilt_deg`` of upright and released. Writes ``/steps/<step>/verification``;
+    for the step's own skill a pass marks the step succeeded.
+
+    Args:
+        name: Node name.
+        step: The configured step it belongs to.
+        skill: The skill to verify.
+        max_tilt_deg: The cell's ``success.max_tilt_deg``.
+    """
+
+    def __init__(self, name: str, step: str, skill: str, max_tilt_deg: float):
+        super().__init__(
+            name,
+            step,
+            reads=(keys.STEP_EXECUTION.of(step), keys.STEP_PARAMETERS.of(step)),
+            writes=(keys.STEP_VERIFICATION.of(step),),
+        )
+        self.skill = skill
+        self.max_tilt_deg = max_tilt_deg
+
+    def update(self) -> Status:
+        """Called once per attempt after a successful execution; measures (fast)."""
+        execution: ExecutionResult | None = self.read(keys.STEP_EXECUTION.of(self.step))
+        if execution is None or execution.skill != self.skill or execution.after is None:
+            self.feedback_message = f"no {self.skill} execution to verify"
+            return Status.FAILURE
+        checks = self.services.checks(self.skill, execution.before, execution.after)
+        passed, text = self._judge(checks, execution)
+        planned: PlannedParameters | None = self.read(keys.STEP_PARAMETERS.of(self.step))
+        achieved = None
+        if planned is not None and planned.skill == self.skill:
+            achieved = self.services.achieved_error_mm(planned, execution.after)
+        verification = Verification(
+            skill=self.skill,
+            passed=passed,
+            checks=checks,
+            summary_text=text,
+            achieved_error_mm=None if achieved is None else round(achieved, 2),
+        )
+        self.write(keys.STEP_VERIFICATION.of(self.step), verification)
+        self.feedback_message = verification.summary()
+        if self.skill == self.step:
+            self.update_record(checks=checks, achieved_error_mm=verification.achieved_error_mm)
+        if not passed:
+            self.update_record(reason=f"{self.skill} verification failed: {text}")
+            self.note_history(f"{self.name}: {verification.summary()}")
+            return Status.FAILURE
+        if self.skill == self.step:
+            self.update_record(status="succeeded", reason=None)
+            self.note_history(f"{self.name}: {verification.summary()}")
+        return Status.SUCCESS
+
+    def _judge(self, checks: dict[str, Any], execution: ExecutionResult) -> tuple[bool, str]:
+        if self.skill == "sweep":
+            # NB: the sweep passes when it lowered the shelf objects' tilt; the absolute
+            # max_tilt_deg is the cell's success check (VerifyCell). Judged against
+            # max_tilt_deg here, a sweep that leaves 11 deg (the heuristic's usual result)
+            # would end every run before the item is stowed, and repeating it gains < 0.5 deg.
+            tilts = [obj.tilt_deg() for obj in execution.after.objects if obj.role == "shelf"]
+            worst = max(tilts, default=0.0)
+            return bool(checks["reduced_tilt"]), (
+                f"mean shelf tilt {checks['mean_tilt_before_deg']:.1f} -> {checks['mean_tilt_after_deg']:.1f} deg, "
+                f"worst {worst:.1f} (cell max {self.max_tilt_deg:g})"
+            )
+        if self.skill == "push":
+            return bool(checks["graspable"]), (
+                f"overhang {checks['overhang_m'] * 1000:.0f} mm (needs {checks['required_overhang_m'] * 1000:.0f})"
+            )
+        inside = "inside" if checks["item_in_shelf"] else "NOT inside"
+        released = "released" if checks["released"] else "NOT released"
+        return bool(checks["stowed"]), (
+            f"item {inside}, tilt {checks['item_tilt_deg']:.1f} deg (max {self.max_tilt_deg:g}), {released}"
+        )
