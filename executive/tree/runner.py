@@ -148,7 +148,7 @@ def run_tree_trials(
         if log is not None:
             log.close()
         if video is not None:
-            video.close()
+            video[0].close()
         if sim is not None:
             sim.close()
     return reports

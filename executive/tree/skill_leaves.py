@@ -225,7 +225,9 @@ class ExecuteSkill(CellLeaf):
             # The execution itself cancels its goal at T_skl (it checks after each poll).
             reason = f"timed out: {robot_elapsed_s:.1f} s robot time > max_duration_s {self.request.max_duration_s:g} s"
             return self._finish("timed_out", reason, robot_elapsed_s)
-        outcome = {ExecutionState.SUCCEEDED: "succeeded", ExecutionState.CANCELED: "canceled"}.get(state, "failed")
+        outcome = {ExecutionState.SUCCEEDED: "succeeded", ExecutionState.CANCELED: "canceled"}.get(
+            state, "failed"
+        )
         return self._finish(outcome, self._execution.record.reason, robot_elapsed_s)
 
     def terminate(self, new_status: Status) -> None:

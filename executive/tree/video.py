@@ -7,7 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-VIDEO_FPS = 10.0  # frames per second of robot time (the file plays in real time)
+VIDEO_FPS = 5.0  # frames per second of robot time (the file plays in real time; each
+# 640x480 render costs ~75 ms on a 2-core CPU, so 5 fps adds ~0.4 s per robot second)
 
 
 class VideoError(Exception):

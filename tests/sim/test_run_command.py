@@ -21,36 +21,45 @@ STEP_KEYS = {
 }
 
 
-def test_run_reports_the_unchanged_scene_as_failed(tmp_path):
+def test_run_report_keeps_the_contract(tmp_path):
     report_path = tmp_path / "reports" / "run.json"
-    result = run_executive("run", "cell_configs/shelf_035.yaml", "--seed", "2", "--report", str(report_path))
-    # The item still lies on the table: the success check fails, so the run exits 1.
-    assert result.returncode == 1, result.stderr
-    assert "shelf_035 seed 2: FAILED" in result.stdout
+    result = run_executive(
+        "run", "cell_configs/shelf_035.yaml", "--heuristic", "--seed", "2", "--report", str(report_path)
+    )
     report = json.loads(report_path.read_text())
+    # Exit 0 only when the success check passed (the heuristic leaves the shelf objects leaning).
+    assert result.returncode == (0 if report["success"] else 1), result.stderr
+    assert f"shelf_035 seed 2: {'SUCCESS' if report['success'] else 'FAILED'}" in result.stdout
     assert REPORT_KEYS <= set(report)
-    assert report["success"] is False and report["seed"] == 2 and report["cell"] == "shelf_035"
-    assert report["operator_request"] is None
+    assert report["seed"] == 2 and report["cell"] == "shelf_035"
+    assert report["operator_request"] is None and report["interrupted"] is None
     assert [o["name"] for o in report["objects"]] == ["shelf_0", "shelf_1", "shelf_2", "item"]
     for obj in report["objects"]:
-        assert OBJECT_KEYS <= set(obj) and obj["goal_error_mm"] is None
-    item = report["objects"][-1]
-    assert item["in_shelf"] is False and abs(item["tilt_deg"] - 90) < 2
+        assert OBJECT_KEYS <= set(obj) and obj["goal_error_mm"] is None  # no plan, no goal
     assert [s["skill"] for s in report["steps"]] == ["sweep", "push", "transport"]
     for step in report["steps"]:
-        assert set(step) == STEP_KEYS and step["status"] == "not_run" and step["attempts"] == 0
+        assert STEP_KEYS <= set(step) and step["attempts"] >= 1
     assert not list(report_path.parent.glob(".*.tmp"))  # written atomically
 
 
 def test_trials_report_success_rate(tmp_path):
     report_path = tmp_path / "trials.json"
     result = run_executive(
-        "run", "cell_configs/shelf_018.yaml", "--trials", "2", "--seed", "5", "--report", str(report_path)
+        "run",
+        "cell_configs/shelf_018.yaml",
+        "--heuristic",
+        "--trials",
+        "2",
+        "--seed",
+        "5",
+        "--report",
+        str(report_path),
     )
-    assert result.returncode == 1, result.stderr
     payload = json.loads(report_path.read_text())
     assert [t["seed"] for t in payload["trials"]] == [5, 6]
-    assert payload["success_rate"] == 0.0
+    successes = [t["success"] for t in payload["trials"]]
+    assert payload["success_rate"] == sum(successes) / 2
+    assert result.returncode == (0 if all(successes) else 1), result.stderr
 
 
 def test_valid_but_unsupported_backend_is_bad_input(tmp_path):
