@@ -65,6 +65,7 @@ def test_trials_report_success_rate(tmp_path):
 def test_valid_but_unsupported_backend_is_bad_input(tmp_path):
     data = yaml.safe_load(open("cell_configs/shelf_035.yaml"))
     data["backend"] = {"kind": "zenoh", "endpoints": ["tcp/127.0.0.1:7447"], "key_prefix": "stow/test"}
+    data.pop("demonstration")  # its relative path does not resolve from tmp_path
     (tmp_path / "catalog").mkdir()
     shutil.copy("cell_configs/catalog/objects.yaml", tmp_path / "catalog" / "objects.yaml")
     (tmp_path / "zenoh.yaml").write_text(yaml.safe_dump(data))
