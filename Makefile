@@ -41,8 +41,7 @@ $(STAMP): pyproject.toml Makefile
 setup: $(STAMP)
 
 run: setup
-	# NOTE: --heuristic until the planner and the shipped models land (planner issue).
-	$(BIN)/executive run cell_configs/shelf_035.yaml --heuristic
+	$(BIN)/executive run cell_configs/shelf_035.yaml
 
 test: setup
 	$(BIN)/python -m pytest -q

@@ -70,7 +70,7 @@ def random_shooting(cost: Cost, dimension: int, budget: Budget, generator: torch
     """Uniform samples in the box; the best one."""
     started = time.perf_counter()
     best_u, best_cost, evaluated, history = None, float("inf"), 0, []
-    batch = max(1, min(budget.samples, 250))
+    batch = max(1, min(budget.samples, 100))  # the time limit is checked between batches
     while evaluated < budget.samples and (evaluated == 0 or time.perf_counter() - started < budget.time_limit_s):
         u = _uniform(min(batch, budget.samples - evaluated), dimension, generator)
         with torch.no_grad():
