@@ -47,7 +47,9 @@ from skills.rotations import rotate_vector  # noqa: E402
 def baseline_candidates_per_s(model, problem, count: int) -> float:
     """One candidate at a time, padded numpy collation per key pose (the old rollout path)."""
     generator = torch.Generator().manual_seed(0)
-    physical = problem.space.to_physical(torch.rand(count, len(problem.space.names), generator=generator) * 2 - 1)
+    physical = problem.space.to_physical(
+        torch.rand(count, len(problem.space.names), generator=generator) * 2 - 1
+    )
     poses = problem.primitive.key_poses(problem.context, physical.double())
     layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
     scene = problem.scene
@@ -80,7 +82,9 @@ def baseline_candidates_per_s(model, problem, count: int) -> float:
 def batched_candidates_per_s(model, problem, count: int, *, bfloat16: bool, repeats: int = 2) -> float:
     """Candidates/s of the batched rollout (best of ``repeats``)."""
     generator = torch.Generator().manual_seed(0)
-    physical = problem.space.to_physical(torch.rand(count, len(problem.space.names), generator=generator) * 2 - 1)
+    physical = problem.space.to_physical(
+        torch.rand(count, len(problem.space.names), generator=generator) * 2 - 1
+    )
     poses = problem.primitive.key_poses(problem.context, physical.double())
     layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
     best = float("inf")
@@ -132,8 +136,12 @@ def main() -> int:
         print(f"[{skill}] baseline ({args.baseline_candidates} candidates) ...", flush=True)
         row["baseline_candidates_per_s"] = baseline_candidates_per_s(model, problem, args.baseline_candidates)
         print(f"[{skill}] batched fp32 / bf16 ({args.candidates} candidates) ...", flush=True)
-        row["batched_fp32_candidates_per_s"] = batched_candidates_per_s(model, problem, args.candidates, bfloat16=False)
-        row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(model, problem, args.candidates, bfloat16=True)
+        row["batched_fp32_candidates_per_s"] = batched_candidates_per_s(
+            model, problem, args.candidates, bfloat16=False
+        )
+        row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(
+            model, problem, args.candidates, bfloat16=True
+        )
         if args.compile:
             print(f"[{skill}] compiling ...", flush=True)
             started = time.perf_counter()
@@ -152,7 +160,7 @@ def main() -> int:
             row[f"{optimiser}_cost"] = result.cost
         print(f"[{skill}] simulator cost of one candidate ...", flush=True)
         sim_times = []
-        for candidate in range(3):
+        for _ in range(3):
             sim.reset(args.seed)
             if skill == "transport":
                 skills.execute("push", skills.heuristic("push"))
@@ -167,11 +175,17 @@ def main() -> int:
     sim.close()
 
     print()
-    print(f"planning benchmark: {args.cell} seed {args.seed}, {args.threads} threads, {args.candidates} candidates")
-    print("| skill | K | baseline cand/s | batched fp32 | batched bf16 | compiled bf16 | RS s/plan | CEM s/plan | GD s/plan | sim s/cand | sim/GNN |")
+    print(
+        f"planning benchmark: {args.cell} seed {args.seed}, {args.threads} threads, {args.candidates} candidates"
+    )
+    print(
+        "| skill | K | baseline cand/s | batched fp32 | batched bf16 | compiled bf16 | RS s/plan | CEM s/plan | GD s/plan | sim s/cand | sim/GNN |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
-        compiled = f"{row['compiled_bf16_candidates_per_s']:.1f}" if "compiled_bf16_candidates_per_s" in row else "-"
+        compiled = (
+            f"{row['compiled_bf16_candidates_per_s']:.1f}" if "compiled_bf16_candidates_per_s" in row else "-"
+        )
         print(
             f"| {row['skill']} | {row['key_poses']} | {row['baseline_candidates_per_s']:.1f} | "
             f"{row['batched_fp32_candidates_per_s']:.1f} | {row['batched_bf16_candidates_per_s']:.1f} | {compiled} | "

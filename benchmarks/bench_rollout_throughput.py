@@ -46,15 +46,21 @@ def main() -> None:
                 for candidate in range(count):
                     step = dict(transition)
                     step["object_particles"] = current[candidate]
-                    step["object_offsets"] = current[candidate] - current[candidate].mean(axis=1, keepdims=True)
+                    step["object_offsets"] = current[candidate] - current[candidate].mean(
+                        axis=1, keepdims=True
+                    )
                     step["object_next"] = current[candidate]
                     step["gripper_motion"] = transition["gripper_motion"] + rng.normal(scale=0.01, size=3)
                     steps.append(step)
                 objects, _ = model(collate(steps, MAX_OBJECTS, MAX_FIXTURES))
                 current = objects[:, : current.shape[1]].numpy()
     elapsed = time.perf_counter() - started
-    print(f"model {args.checkpoint}: {len(transitions)} key poses, {args.candidates} candidates in {elapsed:.1f} s")
-    print(f"candidates/s: {args.candidates / elapsed:.1f}; seconds per 1,000 candidates: {1000 * elapsed / args.candidates:.1f}")
+    print(
+        f"model {args.checkpoint}: {len(transitions)} key poses, {args.candidates} candidates in {elapsed:.1f} s"
+    )
+    print(
+        f"candidates/s: {args.candidates / elapsed:.1f}; seconds per 1,000 candidates: {1000 * elapsed / args.candidates:.1f}"
+    )
 
 
 if __name__ == "__main__":

@@ -37,7 +37,9 @@ def main() -> None:
         rng = np.random.default_rng(0)
         for hidden in args.hidden:
             for kind in ("ours", "robocraft", "object"):
-                model = build_model(kind, args.skill, normalisation, hidden=hidden, particles_per_object=particles)
+                model = build_model(
+                    kind, args.skill, normalisation, hidden=hidden, particles_per_object=particles
+                )
                 optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
                 times = []
                 for _ in range(args.steps):

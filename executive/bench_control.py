@@ -65,7 +65,17 @@ def _final_metrics(planner_parts, scene) -> tuple[float, float, float]:
     return mse_mm2(predicted, target), emd_mm(predicted, target), chamfer_mm(predicted, target)
 
 
-def _oracle_parameters(sim, robot_factory, cell_skills, planner, skill: str, scene, *, seed: int):
+def _oracle_parameters(
+    sim,
+    robot_factory,
+    cell_skills,
+    planner,
+    skill: str,
+    scene,
+    *,
+    seed: int,
+    candidates_kept: int = ORACLE_CANDIDATES,
+):
     """The GNN's best candidates re-scored by executing each in the simulator."""
     from models.planner import candidate_costs, outcome_costs
 
@@ -73,10 +83,14 @@ def _oracle_parameters(sim, robot_factory, cell_skills, planner, skill: str, sce
     problem = parts.problem
     _, budget = planner.budget(skill)
     generator = torch.Generator().manual_seed(seed)
-    candidates = torch.rand(budget.samples, len(problem.space.names), generator=generator, dtype=torch.float64) * 2 - 1
+    candidates = (
+        torch.rand(budget.samples, len(problem.space.names), generator=generator, dtype=torch.float64) * 2 - 1
+    )
     with torch.no_grad():
-        costs = torch.cat([candidate_costs(planner.models[skill], problem, chunk) for chunk in candidates.split(250)])
-    best = candidates[torch.argsort(costs)[:ORACLE_CANDIDATES]]
+        costs = torch.cat(
+            [candidate_costs(planner.models[skill], problem, chunk) for chunk in candidates.split(250)]
+        )
+    best = candidates[torch.argsort(costs)[:candidates_kept]]
     start = sim.snapshot()
     real_costs = []
     for candidate in best:
@@ -101,6 +115,7 @@ def run_control(
     *,
     skills_override: tuple[str, ...] | None = None,
     budget_scale: float = 1.0,
+    oracle_candidates: int = ORACLE_CANDIDATES,
     progress=print,
 ) -> list[TrialResult]:
     """Runs every (cell, method, seed) chain; see the module docstring."""
@@ -125,12 +140,14 @@ def run_control(
                 for seed in seeds_per_cell[cell.config.cell_id]:
                     sim.reset(seed)
 
-                    def cell_skills(robot):
+                    def cell_skills(robot, cell=cell, sim=sim):
                         return CellSkills(cell, robot, sim.state)
 
                     skills = cell_skills(SimRobot(sim))
                     start = sim.state()
-                    planner = SkillPlanner(cell, skills, demonstration, models_by_kind.get(kind, models_by_kind["ours"]))
+                    planner = SkillPlanner(
+                        cell, skills, demonstration, models_by_kind.get(kind, models_by_kind["ours"])
+                    )
                     final_goal = planner.problem(chain[-1], start)
                     trial = TrialResult(cell.config.cell_id, method, seed, False, False, 0.0, 0.0, 0.0)
                     failed = False
@@ -144,7 +161,14 @@ def run_control(
                             parameters = skills.heuristic(skill)
                         elif method == "oracle":
                             parameters = _oracle_parameters(
-                                sim, lambda: SimRobot(sim), cell_skills, planner, skill, scene, seed=seed
+                                sim,
+                                lambda sim=sim: SimRobot(sim),
+                                cell_skills,
+                                planner,
+                                skill,
+                                scene,
+                                seed=seed,
+                                candidates_kept=oracle_candidates,
                             )
                             skills = cell_skills(SimRobot(sim))
                         else:
@@ -197,7 +221,8 @@ def summarise(results: list[TrialResult]) -> dict[str, dict[str, Any]]:
                 )
             },
             "plan_time_s": {
-                skill: float(np.mean([r.plan_time_s[skill] for r in rows if skill in r.plan_time_s])) for skill in skills
+                skill: float(np.mean([r.plan_time_s[skill] for r in rows if skill in r.plan_time_s]))
+                for skill in skills
             },
             "seeds": [r.seed for r in rows],
         }
@@ -218,4 +243,3 @@ def markdown(table: dict[str, dict[str, Any]]) -> str:
             f"{row['emd_mm']['mean']:.1f} | {row['cd_mm']['mean']:.1f} | {plan} |"
         )
     return "\n".join(lines)
-

@@ -458,7 +458,10 @@ def command_bench_control(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     chain = tuple(s.strip() for s in args.skills.split(",")) if args.skills else None
     if chain is not None and chain not in (("push", "transport"), ("sweep", "push", "transport")):
-        print("error: --skills: the shipped demonstrations cover push,transport and sweep,push,transport", file=sys.stderr)
+        print(
+            "error: --skills: the shipped demonstrations cover push,transport and sweep,push,transport",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     cells = []
     for path in args.cells:
@@ -472,7 +475,15 @@ def command_bench_control(args: argparse.Namespace) -> int:
         for method in methods:
             trials = args.oracle_trials if method == "oracle" and args.oracle_trials else args.trials
             seeds = {cell.config.cell_id: list(range(args.seed, args.seed + trials)) for cell in cells}
-            results += run_control(cells, [method], seeds, skills_override=chain, budget_scale=args.budget_scale)
+            results += run_control(
+                cells,
+                [method],
+                seeds,
+                skills_override=chain,
+                budget_scale=args.budget_scale,
+                oracle_candidates=args.oracle_candidates,
+                progress=lambda line: print(line, flush=True),
+            )
     except UnsupportedCellError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -678,14 +689,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="evaluation benchmarks")
     bench_commands = bench.add_subparsers(dest="bench_command", required=True)
-    control = bench_commands.add_parser("control", help="Tables 2 and 3 in simulation: whole skill chains per method")
+    control = bench_commands.add_parser(
+        "control", help="Tables 2 and 3 in simulation: whole skill chains per method"
+    )
     control.add_argument("cells", type=Path, nargs="+")
     control.add_argument("--trials", type=_positive_int, default=20, help="seeds per cell (from --seed)")
     control.add_argument("--seed", type=_non_negative_int, default=0)
     control.add_argument("--methods", default="ours,robocraft,heuristic,oracle")
     control.add_argument("--oracle-trials", type=_positive_int, help="fewer seeds for the (slow) oracle")
+    control.add_argument(
+        "--oracle-candidates", type=_positive_int, default=32, help="GNN-best candidates re-scored in sim"
+    )
     control.add_argument("--skills", help="skill set, e.g. push,transport (default: the cell's)")
-    control.add_argument("--budget-scale", type=float, default=1.0, help="multiplies the cell's planner samples")
+    control.add_argument(
+        "--budget-scale", type=float, default=1.0, help="multiplies the cell's planner samples"
+    )
     control.add_argument("--json", type=Path)
     control.set_defaults(handler=command_bench_control)
 
@@ -719,7 +737,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--particles-per-object", type=_positive_int, help="use a prefix of the recorded particles"
     )
-    train.add_argument("--max-neighbours", type=_positive_int, help="senders kept per receiver and relation (default 12)")
+    train.add_argument(
+        "--max-neighbours", type=_positive_int, help="senders kept per receiver and relation (default 12)"
+    )
     train.add_argument(
         "--mode",
         choices=["rollout", "one_step"],

@@ -55,7 +55,9 @@ class _ObjectModel(_Strict):
     name: str
     role: Literal["shelf", "item"]
     size_m: tuple[
-        Annotated[float, Field(gt=0, lt=2)], Annotated[float, Field(gt=0, lt=2)], Annotated[float, Field(gt=0, lt=2)]
+        Annotated[float, Field(gt=0, lt=2)],
+        Annotated[float, Field(gt=0, lt=2)],
+        Annotated[float, Field(gt=0, lt=2)],
     ]
     upright_axis: Annotated[int, Field(ge=0, le=2)]
     position_in_shelf_m: Vector3
@@ -97,13 +99,22 @@ class _DemonstrationModel(_Strict):
         if order != self.skills:
             raise ValueError(f"keyframes must follow skills {self.skills}, got {order}")
         if sorted(self.parameters) != sorted(self.skills):
-            raise ValueError(f"parameters must name exactly the skills {self.skills}, got {sorted(self.parameters)}")
-        if len(set(self.skills)) != len(self.skills) or [s for s in SKILL_NAMES if s in self.skills] != self.skills:
-            raise ValueError(f"skills must be distinct and in the order sweep, push, transport (got {self.skills})")
+            raise ValueError(
+                f"parameters must name exactly the skills {self.skills}, got {sorted(self.parameters)}"
+            )
+        if (
+            len(set(self.skills)) != len(self.skills)
+            or [s for s in SKILL_NAMES if s in self.skills] != self.skills
+        ):
+            raise ValueError(
+                f"skills must be distinct and in the order sweep, push, transport (got {self.skills})"
+            )
         names = [obj.name for obj in self.start.objects]
         for frame in self.keyframes:
             if [obj.name for obj in frame.objects] != names:
-                raise ValueError(f"keyframe {frame.after_skill!r} must list the start's objects {names} in order")
+                raise ValueError(
+                    f"keyframe {frame.after_skill!r} must list the start's objects {names} in order"
+                )
         if sum(obj.role == "item" for obj in self.start.objects) != 1:
             raise ValueError("the start must hold exactly one item")
         return self
@@ -114,7 +125,12 @@ def _keyframe(after_skill: str, objects: list[_ObjectModel]) -> Keyframe:
         after_skill,
         tuple(
             KeyframeObject(
-                obj.name, obj.role, obj.size_m, obj.upright_axis, obj.position_in_shelf_m, obj.quaternion_wxyz_in_shelf
+                obj.name,
+                obj.role,
+                obj.size_m,
+                obj.upright_axis,
+                obj.position_in_shelf_m,
+                obj.quaternion_wxyz_in_shelf,
             )
             for obj in objects
         ),
@@ -217,7 +233,9 @@ class RecordingError(Exception):
     """The demonstration could not be recorded (a skill failed, the stow did not succeed)."""
 
 
-def record_demonstration(cell, seed: int, parameters: dict[str, dict[str, float]], *, progress=print) -> Demonstration:
+def record_demonstration(
+    cell, seed: int, parameters: dict[str, dict[str, float]], *, progress=print
+) -> Demonstration:
     """Executes the skills with the given parameters in the simulator and keeps the keyframes.
 
     Args:
@@ -253,18 +271,20 @@ def record_demonstration(cell, seed: int, parameters: dict[str, dict[str, float]
             keyframes.append(keyframe_from_scene(sim.state(), skill))
         final = sim.state()
         verdict = check_success(
-            final, max_tilt_deg=cell.config.success.max_tilt_deg, in_shelf_margin_m=cell.config.success.in_shelf_margin_m
+            final,
+            max_tilt_deg=cell.config.success.max_tilt_deg,
+            in_shelf_margin_m=cell.config.success.in_shelf_margin_m,
         )
-        judged = [
-            v for v in verdict.objects if "sweep" in parameters or final.object(v.name).role == "item"
-        ]
+        judged = [v for v in verdict.objects if "sweep" in parameters or final.object(v.name).role == "item"]
         if not all(v.success for v in judged):
             failing = ", ".join(
                 f"{v.name} (protrusion {v.protrusion_m * 1000:.0f} mm, tilt {v.tilt_deg:.1f} deg)"
                 for v in judged
                 if not v.success
             )
-            raise RecordingError(f"the stow did not pass the cell's success check: {failing}; nothing was written")
+            raise RecordingError(
+                f"the stow did not pass the cell's success check: {failing}; nothing was written"
+            )
     finally:
         sim.close()
     return Demonstration(
@@ -273,7 +293,9 @@ def record_demonstration(cell, seed: int, parameters: dict[str, dict[str, float]
         shelf_width_m=float(start_scene.shelf.width_m),
         lean_sign=lean_sign_of(start_scene),
         skills=tuple(parameters),
-        parameters={skill: {k: round(float(v), 6) for k, v in values.items()} for skill, values in parameters.items()},
+        parameters={
+            skill: {k: round(float(v), 6) for k, v in values.items()} for skill, values in parameters.items()
+        },
         start=start,
         keyframes=tuple(keyframes),
     )

@@ -55,7 +55,9 @@ def _executed_step(outcome) -> dict[str, Any]:
     }
 
 
-def load_planner_parts(cell: LoadedCell, skills_override: tuple[str, ...] | None = None, kind: str | None = None):
+def load_planner_parts(
+    cell: LoadedCell, skills_override: tuple[str, ...] | None = None, kind: str | None = None
+):
     """The demonstration and the per-skill dynamics models a planned run needs.
 
     Raises:
@@ -67,7 +69,9 @@ def load_planner_parts(cell: LoadedCell, skills_override: tuple[str, ...] | None
 
     config = cell.config
     if config.demonstration is None:
-        raise UnsupportedCellError("demonstration: a planned run needs a demonstration file (or use --heuristic)")
+        raise UnsupportedCellError(
+            "demonstration: a planned run needs a demonstration file (or use --heuristic)"
+        )
     try:
         demonstration = load_demonstration(cell.resolve(config.demonstration))
     except DemonstrationError as error:
@@ -207,7 +211,11 @@ def _fill_goal_errors(report: dict[str, Any], planner, parts, scene) -> None:
     for index, name in enumerate(parts.problem.scene.names):
         if not bool(goal.has_pose[index]):
             continue
-        single = GoalParticles(goal.particles[index : index + 1], goal.has_pose[index : index + 1], goal.inside[index : index + 1])
+        single = GoalParticles(
+            goal.particles[index : index + 1],
+            goal.has_pose[index : index + 1],
+            goal.inside[index : index + 1],
+        )
         error = goal_error_mm(particles[index : index + 1], single)
         for entry in report["objects"]:
             if entry["name"] == name:

@@ -50,7 +50,11 @@ class SkillPlanner:
     """
 
     def __init__(
-        self, cell: LoadedCell, skills: CellSkills, demonstration: Demonstration, models: dict[str, torch.nn.Module]
+        self,
+        cell: LoadedCell,
+        skills: CellSkills,
+        demonstration: Demonstration,
+        models: dict[str, torch.nn.Module],
     ):
         self.cell, self.skills, self.demonstration, self.models = cell, skills, demonstration, models
 
@@ -88,7 +92,9 @@ class SkillPlanner:
             time_limit_s=config.time_limit_s,
         )
 
-    def plan(self, skill: str, scene: SceneState, *, scale: float = 1.0, seed: int = 0) -> tuple[Plan, ProblemParts]:
+    def plan(
+        self, skill: str, scene: SceneState, *, scale: float = 1.0, seed: int = 0
+    ) -> tuple[Plan, ProblemParts]:
         """Plans ``skill`` from ``scene`` with the cell's budget (times ``scale``)."""
         parts = self.problem(skill, scene)
         optimiser, budget = self.budget(skill, scale)

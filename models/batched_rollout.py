@@ -59,7 +59,11 @@ def rollout_candidates(
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
         outputs = [
             _rollout_chunk(
-                model, scene, positions_m[start : start + chunk], quaternions_wxyz[start : start + chunk], layouts
+                model,
+                scene,
+                positions_m[start : start + chunk],
+                quaternions_wxyz[start : start + chunk],
+                layouts,
             )
             for start in range(0, positions_m.shape[0], chunk)
         ]

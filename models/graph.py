@@ -105,7 +105,9 @@ def build_edges(
         nearest, senders = torch.topk(of_type, k, dim=-1, largest=False)  # (B, N, k)
         batch_index, receiver_index, slot = torch.isfinite(nearest).nonzero(as_tuple=True)
         sender_index = senders[batch_index, receiver_index, slot]
-        pieces.append((batch_index, receiver_index, sender_index, torch.full_like(batch_index, relation_type)))
+        pieces.append(
+            (batch_index, receiver_index, sender_index, torch.full_like(batch_index, relation_type))
+        )
     batch_index, receiver_index, sender_index, relation_index = (torch.cat(part) for part in zip(*pieces))
     return EdgeSet(batch=batch_index, receivers=receiver_index, senders=sender_index, relation=relation_index)
 
@@ -158,7 +160,12 @@ def build_edges_blocked(
     def add(block: tuple, receiver_offset: int, sender_offset: int, relation: int) -> None:
         batch_index, receivers, senders = block
         pieces.append(
-            (batch_index, receivers + receiver_offset, senders + sender_offset, torch.full_like(batch_index, relation))
+            (
+                batch_index,
+                receivers + receiver_offset,
+                senders + sender_offset,
+                torch.full_like(batch_index, relation),
+            )
         )
 
     distance = torch.cdist(dynamic_m, dynamic_m)

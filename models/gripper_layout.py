@@ -30,4 +30,6 @@ def layouts_from_episodes(episodes: list[Episode]) -> dict[str, np.ndarray]:
             by_label.setdefault(label, []).append(
                 local_layout(episode.gripper_particles[frame], episode.gripper_poses[frame])
             )
-    return {label: np.median(np.stack(layouts), axis=0).astype(np.float32) for label, layouts in by_label.items()}
+    return {
+        label: np.median(np.stack(layouts), axis=0).astype(np.float32) for label, layouts in by_label.items()
+    }

@@ -35,7 +35,13 @@ class MessagePassingNetwork(nn.Module):
     """
 
     def __init__(
-        self, node_features: int, edge_features: int, hidden: int, steps: int, outputs: int, pooling: bool = False
+        self,
+        node_features: int,
+        edge_features: int,
+        hidden: int,
+        steps: int,
+        outputs: int,
+        pooling: bool = False,
     ):
         super().__init__()
         self.node_encoder = mlp(node_features, hidden, hidden)
@@ -93,7 +99,9 @@ class MessagePassingNetwork(nn.Module):
             node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
             if self.group_updates is not None and groups is not None:
                 members = node_latent[member_index]
-                pooled = torch.zeros(group_count, members.shape[-1], dtype=members.dtype, device=members.device)
+                pooled = torch.zeros(
+                    group_count, members.shape[-1], dtype=members.dtype, device=members.device
+                )
                 pooled = pooled.index_add_(0, member_group, members) / count.clamp_min(1)
                 update = self.group_updates[step](torch.cat([members, pooled[member_group]], dim=-1))
                 node_latent = node_latent.index_add(0, member_index, update)

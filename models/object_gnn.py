@@ -127,5 +127,7 @@ class ObjectGNN(MessagePassingNetwork):
         self, batch: TransitionBatch, objects: torch.Tensor, gripper: torch.Tensor
     ) -> tuple[torch.Tensor, dict[str, float]]:
         """Particle MSE of the valid objects (no auxiliary term); ``gripper`` is unused."""
-        loss = ((objects - batch.object_next) ** 2)[batch.object_valid].mean() / self.normalisation.motion_std_m**2
+        loss = ((objects - batch.object_next) ** 2)[
+            batch.object_valid
+        ].mean() / self.normalisation.motion_std_m**2
         return loss, {"objects": float(loss.detach())}

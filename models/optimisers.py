@@ -66,12 +66,16 @@ def _uniform(count: int, dimension: int, generator: torch.Generator) -> torch.Te
     return torch.rand(count, dimension, generator=generator, dtype=torch.float64) * 2 - 1
 
 
-def random_shooting(cost: Cost, dimension: int, budget: Budget, generator: torch.Generator) -> OptimiserResult:
+def random_shooting(
+    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+) -> OptimiserResult:
     """Uniform samples in the box; the best one."""
     started = time.perf_counter()
     best_u, best_cost, evaluated, history = None, float("inf"), 0, []
     batch = max(1, min(budget.samples, 100))  # the time limit is checked between batches
-    while evaluated < budget.samples and (evaluated == 0 or time.perf_counter() - started < budget.time_limit_s):
+    while evaluated < budget.samples and (
+        evaluated == 0 or time.perf_counter() - started < budget.time_limit_s
+    ):
         u = _uniform(min(batch, budget.samples - evaluated), dimension, generator)
         with torch.no_grad():
             costs = cost(u)
@@ -116,7 +120,9 @@ def cross_entropy_method(
     return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
 
 
-def gradient_descent(cost: Cost, dimension: int, budget: Budget, generator: torch.Generator) -> OptimiserResult:
+def gradient_descent(
+    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+) -> OptimiserResult:
     """Random candidates, then Adam from the best ``starts`` of them for the remaining budget."""
     started = time.perf_counter()
     starts = max(1, min(budget.starts, budget.samples // 2))

@@ -107,7 +107,12 @@ class ParticleGNN(MessagePassingNetwork):
 
     def __init__(self, config: GNNConfig, normalisation: Normalisation):
         super().__init__(
-            NODE_FEATURES, EDGE_FEATURES, config.hidden, config.propagation_steps, 3, pooling=config.object_pooling
+            NODE_FEATURES,
+            EDGE_FEATURES,
+            config.hidden,
+            config.propagation_steps,
+            3,
+            pooling=config.object_pooling,
         )
         self.config = config
         self.normalisation = normalisation

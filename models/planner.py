@@ -140,7 +140,9 @@ def collision_fraction(problem: PlanningProblem, positions_m, quaternions_wxyz, 
     return inside.float().mean((-1, -2))
 
 
-def candidate_costs(model: torch.nn.Module, problem: PlanningProblem, normalised: torch.Tensor) -> torch.Tensor:
+def candidate_costs(
+    model: torch.nn.Module, problem: PlanningProblem, normalised: torch.Tensor
+) -> torch.Tensor:
     """Costs (B,) of normalised parameter candidates (B, D) (differentiable)."""
     physical = problem.space.to_physical(normalised.to(torch.float64))
     poses = problem.primitive.key_poses(problem.context, physical)
@@ -149,7 +151,9 @@ def candidate_costs(model: torch.nn.Module, problem: PlanningProblem, normalised
     predicted = rollout_candidates(
         model, problem.scene, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
     )
-    collisions = collision_fraction(problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts)
+    collisions = collision_fraction(
+        problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+    )
     return outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions
 
 

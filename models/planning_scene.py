@@ -71,7 +71,8 @@ def planning_scene(scene: SceneState, particles_per_object: int) -> PlanningScen
         raise ValueError("planning needs the gripper's pose in the scene")
     local = [_box_particles(obj, particles_per_object, index) for index, obj in enumerate(scene.objects)]
     fixtures = [
-        _world(obj, _box_particles(obj, particles_per_object, 1000 + index)) for index, obj in enumerate(scene.fixtures)
+        _world(obj, _box_particles(obj, particles_per_object, 1000 + index))
+        for index, obj in enumerate(scene.fixtures)
     ]
     boxes = list(scene.objects) + list(scene.fixtures)
     as_tensor = lambda array: torch.tensor(np.asarray(array), dtype=torch.float32)  # noqa: E731

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +27,6 @@ import torch
 from models.dynamics_data import load_dataset
 from models.gripper_layout import layouts_from_episodes
 from models.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
-from dataclasses import replace
-
 from models.transitions import TransitionBatch, collate, episode_transitions
 
 MAX_OBJECTS = 5  # 4 shelf objects and the item
@@ -296,7 +295,8 @@ def load_model(path: str | Path) -> torch.nn.Module:
     model.load_state_dict(checkpoint["state_dict"])
     model.eval()
     model.gripper_layouts = {
-        label: torch.tensor(layout, dtype=torch.float32) for label, layout in checkpoint.get("gripper_layouts", {}).items()
+        label: torch.tensor(layout, dtype=torch.float32)
+        for label, layout in checkpoint.get("gripper_layouts", {}).items()
     }
     model.figures = checkpoint.get("figures", {})
     return model

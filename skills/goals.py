@@ -261,7 +261,9 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         KeyError: The demonstration has no keyframe for ``skill``.
     """
     if skill not in demonstration.skills:
-        raise KeyError(f"the demonstration has no {skill!r} keyframe (it has {', '.join(demonstration.skills)})")
+        raise KeyError(
+            f"the demonstration has no {skill!r} keyframe (it has {', '.join(demonstration.skills)})"
+        )
     shelf = scene.shelf
     lean_sign = lean_sign_of(scene)
     keyframe, before = demonstration.keyframe(skill), demonstration.before(skill)
@@ -280,7 +282,10 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         demo_shelf, demo_width, lean_sign, lambda obj: demo_start[obj.name].position_in_shelf_m[1]
     )
     scene_ranked = _ranked(
-        scene_shelf, shelf.width_m, lean_sign, lambda obj: shelf.to_shelf_frame(np.array(obj.position_in_world_m))[1]
+        scene_shelf,
+        shelf.width_m,
+        lean_sign,
+        lambda obj: shelf.to_shelf_frame(np.array(obj.position_in_world_m))[1],
     )
 
     goals: dict[str, ObjectGoal] = {}
@@ -312,7 +317,7 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         demo_stack += _thickness_m(demo)
         scene_stack += _thickness_m(obj)
     if skill == "push":
-        for rank, obj in enumerate(scene_ranked):
+        for obj in scene_ranked:
             if obj.name in goals and goals[obj.name].kind == "pose":
                 continue
             goals[obj.name] = _current(obj)

@@ -58,7 +58,12 @@ class Transport(Primitive):
         # NB: 0.07 rad, not the default 0.05: after some pushes the wrist settles ~2.9 deg off
         # this pose (OSC steady-state error) and the transport failed without ever grasping.
         KeyPoseSettings(
-            "pregrasp", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0, tolerance_m=0.008, tolerance_rad=0.07
+            "pregrasp",
+            GripperCommand.OPEN,
+            max_speed_m_s=0.35,
+            timeout_s=4.0,
+            tolerance_m=0.008,
+            tolerance_rad=0.07,
         ),
         KeyPoseSettings("grasp", GripperCommand.OPEN, max_speed_m_s=0.08, timeout_s=3.0, tolerance_m=0.006),
         KeyPoseSettings(

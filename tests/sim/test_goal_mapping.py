@@ -15,7 +15,12 @@ DEMO = load_demonstration(DEMOS_DIR / "shelf_035_sweep_push_transport.yaml")
 
 def _at_goal(obj: ObjectState, goal) -> ObjectState:
     return ObjectState(
-        obj.name, obj.role, obj.size_m, goal.position_in_world_m, goal.quaternion_wxyz_in_world, obj.upright_axis
+        obj.name,
+        obj.role,
+        obj.size_m,
+        goal.position_in_world_m,
+        goal.quaternion_wxyz_in_world,
+        obj.upright_axis,
     )
 
 
@@ -74,7 +79,12 @@ def test_push_goal_keeps_the_demo_overhang(scene):
 def test_mirrored_scene_mirrors_the_goals(scene):
     from dataclasses import replace
 
-    flipped = replace(DEMO, lean_sign=-DEMO.lean_sign, start=DEMO.start.mirrored(), keyframes=tuple(k.mirrored() for k in DEMO.keyframes))
+    flipped = replace(
+        DEMO,
+        lean_sign=-DEMO.lean_sign,
+        start=DEMO.start.mirrored(),
+        keyframes=tuple(k.mirrored() for k in DEMO.keyframes),
+    )
     original = goals_for(DEMO, "transport", scene)
     again = goals_for(flipped, "transport", scene)  # mirrored twice: the same goals
     for first, second in zip(original.objects, again.objects):

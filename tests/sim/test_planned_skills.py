@@ -25,7 +25,9 @@ SAMPLES = 64
 
 def _item_stowed(cell, sim) -> bool:
     verdict = check_success(
-        sim.state(), max_tilt_deg=cell.config.success.max_tilt_deg, in_shelf_margin_m=cell.config.success.in_shelf_margin_m
+        sim.state(),
+        max_tilt_deg=cell.config.success.max_tilt_deg,
+        in_shelf_margin_m=cell.config.success.in_shelf_margin_m,
     )
     return next(v for v in verdict.objects if v.name == "item").success
 

@@ -55,7 +55,9 @@ def test_neighbour_cap_keeps_the_nearest_per_relation():
         positions, kind, objects, valid, object_radius_m=1.0, gripper_radius_m=1.0, max_neighbours=1
     )
     per_receiver = {}
-    for receiver, sender, relation in zip(edges.receivers.tolist(), edges.senders.tolist(), edges.relation.tolist()):
+    for receiver, sender, relation in zip(
+        edges.receivers.tolist(), edges.senders.tolist(), edges.relation.tolist()
+    ):
         per_receiver.setdefault((receiver, relation), []).append(sender)
     assert all(len(senders) == 1 for senders in per_receiver.values())
     assert per_receiver[(0, INTRA_OBJECT)] == [1]
@@ -94,10 +96,14 @@ def test_blocked_edges_equal_the_reference():
     static_valid[2, :p] = False
     objects = torch.arange(m).repeat_interleave(p)
     for dynamic_static in (True, False):
-        options = dict(object_radius_m=0.12, gripper_radius_m=0.15, max_neighbours=4, dynamic_static=dynamic_static)
+        options = dict(
+            object_radius_m=0.12, gripper_radius_m=0.15, max_neighbours=4, dynamic_static=dynamic_static
+        )
         reference = build_edges(
             torch.cat([dynamic, static, gripper], 1),
-            torch.cat([torch.full((m * p,), DYNAMIC), torch.full((f * p,), STATIC), torch.full((g,), GRIPPER)]),
+            torch.cat(
+                [torch.full((m * p,), DYNAMIC), torch.full((f * p,), STATIC), torch.full((g,), GRIPPER)]
+            ),
             torch.cat([objects, m + torch.arange(f).repeat_interleave(p), torch.full((g,), -1)]),
             torch.cat([dynamic_valid, static_valid, torch.ones(b, g, dtype=torch.bool)], 1),
             **options,
@@ -105,7 +111,14 @@ def test_blocked_edges_equal_the_reference():
         fast = build_edges_blocked(dynamic, objects, dynamic_valid, static, static_valid, gripper, **options)
 
         def as_set(edges):
-            return set(zip(edges.batch.tolist(), edges.receivers.tolist(), edges.senders.tolist(), edges.relation.tolist()))
+            return set(
+                zip(
+                    edges.batch.tolist(),
+                    edges.receivers.tolist(),
+                    edges.senders.tolist(),
+                    edges.relation.tolist(),
+                )
+            )
 
         assert len(as_set(reference)) > 50
         assert as_set(fast) == as_set(reference)

@@ -26,7 +26,10 @@ def test_optimiser_finds_the_optimum(name, tolerance):
 
 def test_cem_and_gradient_descent_beat_random_shooting_on_the_same_budget():
     budget = Budget(samples=500, iterations=5, starts=8)
-    costs = {name: optimise(name, quadratic, 4, budget, torch.Generator().manual_seed(1)).cost for name in OPTIMISERS}
+    costs = {
+        name: optimise(name, quadratic, 4, budget, torch.Generator().manual_seed(1)).cost
+        for name in OPTIMISERS
+    }
     assert costs["cem"] < costs["random_shooting"]
     assert costs["gradient_descent"] < costs["random_shooting"]
 
