@@ -31,10 +31,6 @@ def check_supported(cell: LoadedCell) -> None:
         raise UnsupportedCellError(
             "backend.kind: 'zenoh' is valid but the zenoh robot backend is not implemented yet; use 'sim'"
         )
-    if config.perception.source != "ground_truth":
-        raise UnsupportedCellError(
-            "perception.source: 'vision' is valid but vision perception is not implemented yet; use 'ground_truth'"
-        )
 
 
 def _executed_step(outcome) -> dict[str, Any]:

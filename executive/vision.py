@@ -79,3 +79,73 @@ def rotation_error_deg(quaternion_a_wxyz: tuple[float, ...], quaternion_b_wxyz: 
     dot = abs(float(np.dot(quaternion_a_wxyz, quaternion_b_wxyz)))
     dot /= float(np.linalg.norm(quaternion_a_wxyz) * np.linalg.norm(quaternion_b_wxyz))
     return math.degrees(2 * math.acos(min(1.0, dot)))
+
+
+class ObjectsNotFoundError(RuntimeError):
+    """Vision could not find every object; the message names them (the Perceive leaf fails)."""
+
+
+class VisionPerceiver:
+    """The executive's vision source: renders the cell cameras, returns the perceived scene.
+
+    The objects' poses come from :class:`perception.pipeline.PosePipeline` (each object from
+    the camera that looks for it); the fixtures and the shelf are the cell's calibration and
+    the gripper the robot's own state, as on a real cell. Never invents a pose: if an
+    object is not found, :meth:`__call__` raises :class:`ObjectsNotFoundError`.
+
+    Args:
+        sim: A ``SimCell`` built with ``render=True``.
+        database: The object database (``executive perception build-db``).
+    """
+
+    def __init__(self, sim, database):
+        self.sim = sim
+        self.database = database
+        self.last_report: dict | None = None
+
+    def __call__(self):
+        from dataclasses import replace
+
+        from executive.backends.sim.rendered_camera import SimRenderedCamera
+        from perception.pipeline import PosePipeline
+
+        config = self.sim.cell.config
+        pipeline = PosePipeline(self.database, cell_geometry(config))
+        truth = self.sim.state()
+        specs = {placed.spec.name: placed.spec for placed in self.sim.scene_sample.objects}
+        cameras = {c.name: c for c in config.cameras}
+        estimates: dict[str, object] = {}
+        # The item is looked for on the table first and, once stowed, among the shelf
+        # objects (the side camera, its front face, the way the shelf objects are found).
+        for pass_roles in ({}, {name: "shelf" for name, spec in specs.items() if spec.role == "item"}):
+            todo = [
+                (name, spec.texture_key, pass_roles.get(name, spec.role), spec.size_m, spec.upright_axis)
+                for name, spec in specs.items()
+                if name not in estimates
+            ]
+            if not todo:
+                break
+            for camera_name, views in object_views(todo).items():
+                if not views or camera_name not in cameras:
+                    continue
+                camera = SimRenderedCamera(self.sim, camera_name)
+                result = pipeline.perceive(
+                    camera_name, camera_model(cameras[camera_name]), camera.capture(), views
+                )
+                for detection in result.detections:
+                    if detection.found and detection.state is not None:
+                        estimates[detection.name] = detection.state
+        missing = [obj.name for obj in truth.objects if obj.name not in estimates]
+        if missing:
+            raise ObjectsNotFoundError(f"vision did not find {', '.join(missing)}")
+        objects = tuple(
+            replace(
+                obj,
+                position_in_world_m=tuple(float(v) for v in estimates[obj.name].position_in_world_m),
+                quaternion_wxyz_in_world=tuple(
+                    float(v) for v in estimates[obj.name].quaternion_wxyz_in_world
+                ),
+            )
+            for obj in truth.objects
+        )
+        return replace(truth, objects=objects)

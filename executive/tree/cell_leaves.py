@@ -108,8 +108,8 @@ class WorkspaceGuard(CellLeaf):
         super().__init__(name, None, writes=(keys.STOP_REASON,))
 
     def update(self) -> Status:
-        """Called every tick; perceives (ground truth in sim: cheap) and checks positions."""
-        outside = self.services.objects_outside_workspace(self.services.perceive())
+        """Called every tick; checks the monitored scene's positions (cheap, never blocks)."""
+        outside = self.services.objects_outside_workspace(self.services.monitor_scene())
         if not outside:
             return Status.SUCCESS
         self.services.stop_robot()

@@ -117,25 +117,44 @@ def run_tree_trials(
     video = None
     reports: list[dict[str, Any]] = []
     sim: SimCell | None = None
+    database = None
     try:
         for seed in seeds:
             if options.stop_event.is_set():
                 break
             if sim is None:
-                sim = SimCell(cell, seed, render=options.video_path is not None)
+                sim = SimCell(
+                    cell,
+                    seed,
+                    render=options.video_path is not None or cell.config.perception.source == "vision",
+                )
             else:
                 sim.reset(seed)
             if options.video_path is not None and video is None:
                 video = _open_video(cell, options.video_path)
             robot = SimRobot(sim)
+            perceive = sim.state
+            if cell.config.perception.source == "vision":
+                from executive.perceive import load_or_build_database
+                from executive.vision import VisionPerceiver
+
+                if database is None:  # references depend on the catalog and slots, not the seed
+                    database = load_or_build_database(cell, None)[0]
+                perceive = VisionPerceiver(sim, database)
             planner = None
             if planned is not None:
                 from executive.skill_planning import SkillPlanner
                 from executive.skill_runner import CellSkills
 
-                planner = SkillPlanner(cell, CellSkills(cell, robot, sim.state), *planned)
+                planner = SkillPlanner(cell, CellSkills(cell, robot, perceive), *planned)
             services: TreeServices = CellServices(
-                cell, robot, sim.state, planner=planner, seed=seed, budget_scale=options.budget_scale
+                cell,
+                robot,
+                perceive,
+                monitor=sim.state,
+                planner=planner,
+                seed=seed,
+                budget_scale=options.budget_scale,
             )
             if options.wrap_services is not None:
                 services = options.wrap_services(services)

@@ -35,7 +35,13 @@ class TreeServices(Protocol):
     seed: int  # the run's scene seed (plans derive their seeds from it)
 
     def perceive(self) -> SceneState:
-        """The current scene from the configured source (fast: ground truth in sim)."""
+        """The current scene from the configured source (ground truth or vision)."""
+        ...
+
+    def monitor_scene(self) -> SceneState:
+        """The scene the every-tick guards watch: cheap, never raises for a lost object
+        (in sim the simulator's state; on a real cell a safety monitor or the last perceived
+        scene)."""
         ...
 
     def heuristic(self, request: SkillRequest, scene: SceneState) -> PlannedParameters:
@@ -86,6 +92,7 @@ class CellServices:
         cell: The validated cell.
         robot: The arm.
         perceive: Returns the current scene.
+        monitor: Returns the scene the guards watch (``perceive`` when None).
         planner: The cell's :class:`~executive.skill_planning.SkillPlanner`; None for
             heuristic runs (``plan`` then raises).
         seed: The run's scene seed.
@@ -98,6 +105,7 @@ class CellServices:
         robot: Robot,
         perceive: Callable[[], SceneState],
         *,
+        monitor: Callable[[], SceneState] | None = None,
         planner: Any = None,
         seed: int = 0,
         budget_scale: float = 1.0,
@@ -106,12 +114,16 @@ class CellServices:
         self.seed = seed
         self.robot = robot
         self._perceive = perceive
+        self._monitor = monitor or perceive
         self.skills = CellSkills(cell, robot, perceive)
         self.planner = planner
         self.budget_scale = budget_scale
 
     def perceive(self) -> SceneState:
         return self._perceive()
+
+    def monitor_scene(self) -> SceneState:
+        return self._monitor()
 
     def heuristic(self, request: SkillRequest, scene: SceneState) -> PlannedParameters:
         space = ParameterSpace.from_bounds(request.skill, request.bounds_dict())

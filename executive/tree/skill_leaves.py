@@ -243,7 +243,12 @@ class ExecuteSkill(CellLeaf):
         self._execution = None
 
     def _finish(self, outcome: str, reason: str | None, robot_time_s: float) -> Status:
-        after = self.services.perceive()
+        try:
+            after = self.services.perceive()
+        except Exception as error:  # noqa: BLE001 - e.g. vision lost an object: the step fails
+            after = self.services.monitor_scene()  # the record still needs a scene
+            if outcome == "succeeded":
+                outcome, reason = "failed", f"perception after the skill failed: {error}"
         hang = None if self._execution is None else self._execution.record.hang_length_m
         result = ExecutionResult(
             skill=self.request.skill,

@@ -147,6 +147,9 @@ class FakeServices:
     def perceive(self) -> SceneState:
         return empty_scene(self.robot.time_s)
 
+    def monitor_scene(self) -> SceneState:
+        return self.perceive()
+
     def _midpoint(self, request: SkillRequest) -> dict[str, float]:
         return {name: (low + high) / 2 for name, low, high in request.bounds}
 
