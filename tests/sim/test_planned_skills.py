@@ -8,7 +8,6 @@ check (inside the shelf, upright): the 2-skill set never straightens the shelf o
 """
 
 import numpy as np
-import pytest
 
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
@@ -41,7 +40,6 @@ def _chain(cell, sim, choose) -> bool:
     return _item_stowed(cell, sim)
 
 
-@pytest.mark.slow
 def test_planned_push_and_transport_beat_random_parameters_by_30_points():
     cell = load_cell("cell_configs/shelf_035.yaml")
     demonstration = demonstration_for(("push", "transport"))
