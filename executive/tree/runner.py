@@ -24,7 +24,7 @@ from py_trees.common import Status
 
 from executive.config.loading import LoadedCell
 from executive.run_report import build_report, not_run_step
-from executive.runner import _fill_goal_errors, check_supported, load_planner_parts
+from executive.runner import check_supported, fill_goal_errors, load_planner_parts
 from executive.success_check import check_success
 from executive.tree import keys
 from executive.tree.compiler import Mode, compile_tree
@@ -316,5 +316,5 @@ def _report(cell, sim, services, planner, seed, root, started, interrupted) -> d
     report["tree_status"] = root.status.name
     last_plan = keys.read(client, keys.LAST_PLAN)
     if planner is not None and last_plan is not None and last_plan.problem is not None:
-        _fill_goal_errors(report, planner, last_plan.problem, scene)
+        fill_goal_errors(report, planner, last_plan.problem, scene)
     return report
