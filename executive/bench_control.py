@@ -121,7 +121,7 @@ def run_control(
     """Runs every (cell, method, seed) chain; see the module docstring."""
     from executive.backends.sim.cell import SimCell
     from executive.backends.sim.robot import SimRobot
-    from executive.runner import load_planner_parts
+    from executive.run_setup import load_planner_parts
     from executive.skill_planning import SkillPlanner
     from executive.skill_runner import CellSkills
 

@@ -113,7 +113,7 @@ def command_run(args: argparse.Namespace) -> int:
     import py_trees
 
     from executive.run_report import trials_report, write_json_atomically
-    from executive.runner import UnsupportedCellError
+    from executive.run_setup import UnsupportedCellError
     from executive.tree.compiler import compile_tree
     from executive.tree.runner import RunOptions, run_tree_trials
     from executive.tree.video import VideoError
@@ -266,7 +266,7 @@ def _pose_rows(scene) -> list[dict[str, Any]]:
 
 def command_skill(args: argparse.Namespace) -> int:
     from executive.run_report import write_json_atomically
-    from executive.runner import UnsupportedCellError, check_supported
+    from executive.run_setup import UnsupportedCellError, check_supported
     from skills.parameter_spaces import ParameterError
 
     try:
@@ -396,7 +396,7 @@ def command_collect(args: argparse.Namespace) -> int:
 
 def command_demo_record(args: argparse.Namespace) -> int:
     from executive.demonstrations import RecordingError, record_demonstration, write_demonstration
-    from executive.runner import UnsupportedCellError, check_supported
+    from executive.run_setup import UnsupportedCellError, check_supported
     from skills.parameter_spaces import ParameterError, ParameterSpace
 
     try:
@@ -449,7 +449,7 @@ def command_bench_control(args: argparse.Namespace) -> int:
     import json
 
     from executive.bench_control import METHODS, markdown, run_control, summarise
-    from executive.runner import UnsupportedCellError
+    from executive.run_setup import UnsupportedCellError
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in METHODS]

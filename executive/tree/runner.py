@@ -24,7 +24,7 @@ from py_trees.common import Status
 
 from executive.config.loading import LoadedCell
 from executive.run_report import build_report, not_run_step
-from executive.runner import check_supported, fill_goal_errors, load_planner_parts
+from executive.run_setup import check_supported, fill_goal_errors, load_planner_parts
 from executive.success_check import check_success
 from executive.tree import keys
 from executive.tree.compiler import Mode, compile_tree
@@ -105,7 +105,7 @@ def run_tree_trials(
         One run report per seed that ran (an interrupted run is the last).
 
     Raises:
-        executive.runner.UnsupportedCellError: The cell needs what this build lacks.
+        executive.run_setup.UnsupportedCellError: The cell needs what this build lacks.
     """
     from executive.backends.sim.cell import SimCell  # robosuite import is slow: only when running
     from executive.backends.sim.robot import SimRobot

@@ -13,7 +13,7 @@ from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
 from executive.bench_control import demonstration_for
 from executive.config.loading import load_cell
-from executive.runner import load_planner_parts
+from executive.run_setup import load_planner_parts
 from executive.skill_planning import SkillPlanner
 from executive.skill_runner import CellSkills
 from executive.success_check import check_success
