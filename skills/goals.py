@@ -293,34 +293,29 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
     demo_stack, scene_stack = 0.0, 0.0
     stack_edge_y = wall_y
     for rank, obj in enumerate(scene_ranked):
+        if skill == "push":  # push must leave every shelf object where it is
+            goals[obj.name] = _current(obj)
+            continue
         if rank >= len(demo_ranked):
             goals[obj.name] = ObjectGoal(obj.name, "stay", None)
             continue
         demo = demo_ranked[rank]
-        if skill == "push":
-            goals[obj.name] = _current(obj)
-        else:
-            slack = (
-                _wall_distance_m(demo.position_in_shelf_m[1], demo_width, lean_sign)
-                - demo_stack
-                - _thickness_m(demo) / 2
-            )
-            distance = scene_stack + _thickness_m(obj) / 2 + slack
-            rotation = demo.rotation_in_shelf()
-            x = _fit_depth_m(demo.position_in_shelf_m[0], obj.size_m, rotation, shelf.depth_m)
-            position = np.array([x, wall_y + lean_sign * distance, _resting_z_m(obj.size_m, rotation)])
-            world = _to_world(shelf, position, rotation)
-            goals[obj.name] = ObjectGoal(obj.name, "pose", demo.name, *world)
-            corners = _corners(obj.size_m, rotation, position)[:, 1]
-            edge = corners.max() if lean_sign > 0 else corners.min()
-            stack_edge_y = max(stack_edge_y, edge) if lean_sign > 0 else min(stack_edge_y, edge)
+        slack = (
+            _wall_distance_m(demo.position_in_shelf_m[1], demo_width, lean_sign)
+            - demo_stack
+            - _thickness_m(demo) / 2
+        )
+        distance = scene_stack + _thickness_m(obj) / 2 + slack
+        rotation = demo.rotation_in_shelf()
+        x = _fit_depth_m(demo.position_in_shelf_m[0], obj.size_m, rotation, shelf.depth_m)
+        position = np.array([x, wall_y + lean_sign * distance, _resting_z_m(obj.size_m, rotation)])
+        world = _to_world(shelf, position, rotation)
+        goals[obj.name] = ObjectGoal(obj.name, "pose", demo.name, *world)
+        corners = _corners(obj.size_m, rotation, position)[:, 1]
+        edge = corners.max() if lean_sign > 0 else corners.min()
+        stack_edge_y = max(stack_edge_y, edge) if lean_sign > 0 else min(stack_edge_y, edge)
         demo_stack += _thickness_m(demo)
         scene_stack += _thickness_m(obj)
-    if skill == "push":
-        for obj in scene_ranked:
-            if obj.name in goals and goals[obj.name].kind == "pose":
-                continue
-            goals[obj.name] = _current(obj)
 
     if skill == "sweep":
         goals[scene_item.name] = _current(scene_item)
