@@ -264,19 +264,28 @@ def _pose_rows(scene) -> list[dict[str, Any]]:
     ]
 
 
-def command_skill(args: argparse.Namespace) -> int:
-    from executive.run_report import write_json_atomically
+def _load_supported_cell(path: Path) -> LoadedCell | None:
+    """The validated cell this build can run, or None after printing why not (exit 2)."""
     from executive.run_setup import UnsupportedCellError, check_supported
-    from skills.parameter_spaces import ParameterError
 
     try:
-        cell = load_cell(args.cell)
+        cell = load_cell(path)
         check_supported(cell)
     except ConfigError as error:
         _print_problems(error)
-        return EXIT_BAD_INPUT
+        return None
     except UnsupportedCellError as error:
-        print(f"error: {cell.path}: {error}", file=sys.stderr)
+        print(f"error: {path}: {error}", file=sys.stderr)
+        return None
+    return cell
+
+
+def command_skill(args: argparse.Namespace) -> int:
+    from executive.run_report import write_json_atomically
+    from skills.parameter_spaces import ParameterError
+
+    cell = _load_supported_cell(args.cell)
+    if cell is None:
         return EXIT_BAD_INPUT
     steps = {step.skill for step in cell.config.skills}
     after = [name.strip() for name in args.after.split(",") if name.strip()]
@@ -396,17 +405,10 @@ def command_collect(args: argparse.Namespace) -> int:
 
 def command_demo_record(args: argparse.Namespace) -> int:
     from executive.demonstrations import RecordingError, record_demonstration, write_demonstration
-    from executive.run_setup import UnsupportedCellError, check_supported
     from skills.parameter_spaces import ParameterError, ParameterSpace
 
-    try:
-        cell = load_cell(args.cell)
-        check_supported(cell)
-    except ConfigError as error:
-        _print_problems(error)
-        return EXIT_BAD_INPUT
-    except UnsupportedCellError as error:
-        print(f"error: {cell.path}: {error}", file=sys.stderr)
+    cell = _load_supported_cell(args.cell)
+    if cell is None:
         return EXIT_BAD_INPUT
     steps = {step.skill: step for step in cell.config.skills}
     chosen = [name for name in ("sweep", "push", "transport") if getattr(args, name) is not None]
