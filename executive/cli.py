@@ -448,8 +448,6 @@ def command_demo_record(args: argparse.Namespace) -> int:
 
 
 def command_bench_control(args: argparse.Namespace) -> int:
-    import json
-
     from executive.bench_control import METHODS, markdown, run_control, summarise
     from executive.run_setup import UnsupportedCellError
 
@@ -496,7 +494,6 @@ def command_bench_control(args: argparse.Namespace) -> int:
 
         write_json_atomically(args.json, {"skills": list(chain) if chain else None, "rows": table})
         print(f"written to {args.json}")
-    del json
     return EXIT_SUCCESS
 
 

@@ -37,29 +37,37 @@ class TrainingError(Exception):
     """Training cannot run (no data, bad arguments); one line."""
 
 
-def load_episode_transitions(
-    data: str | Path,
-    split: str | None,
-    particles_per_object: int | None = None,
-    max_episodes: int | None = None,
+def episodes_to_batch(
+    episodes: list, particles_per_object: int | None = None, source: str = "data"
 ) -> tuple[TransitionBatch, list[list[int]]]:
-    """All transitions of one split (all episodes when None) as one padded batch.
-
-    ``max_episodes`` keeps the first episodes only (the training-set-size study).
+    """The transitions of ``episodes`` as one padded batch.
 
     Returns:
         The batch, and per episode the indices of its transitions in frame order.
     """
-    _, episodes, _ = load_dataset(data, split)
-    episodes = episodes[:max_episodes] if max_episodes else episodes
     transitions, index = [], []
     for episode in episodes:
         these = episode_transitions(episode, particles_per_object)
         index.append(list(range(len(transitions), len(transitions) + len(these))))
         transitions.extend(these)
     if not transitions:
-        raise TrainingError(f"{data}: no {split} transitions")
+        raise TrainingError(f"{source}: no transitions")
     return collate(transitions, MAX_OBJECTS, MAX_FIXTURES), [these for these in index if these]
+
+
+def load_episode_transitions(
+    data: str | Path,
+    split: str | None,
+    particles_per_object: int | None = None,
+    max_episodes: int | None = None,
+) -> tuple[TransitionBatch, list[list[int]]]:
+    """All transitions of one split (all episodes when None); see :func:`episodes_to_batch`.
+
+    ``max_episodes`` keeps the first episodes only (the training-set-size study).
+    """
+    _, episodes, _ = load_dataset(data, split)
+    episodes = episodes[:max_episodes] if max_episodes else episodes
+    return episodes_to_batch(episodes, particles_per_object, f"{data} ({split})")
 
 
 def load_transitions(
@@ -188,9 +196,10 @@ def train(
     torch.manual_seed(seed)
     generator = np.random.default_rng(seed)
     particles = overrides.get("particles_per_object")
-    train_batch, train_episodes = load_episode_transitions(data, "train", particles, max_episodes)
     recorded = load_dataset(data, "train")[1]
-    layouts = layouts_from_episodes(recorded[:max_episodes] if max_episodes else recorded)
+    recorded = recorded[:max_episodes] if max_episodes else recorded
+    train_batch, train_episodes = episodes_to_batch(recorded, particles, f"{data} (train)")
+    layouts = layouts_from_episodes(recorded)
     try:
         validation_batch, validation_episodes = load_episode_transitions(data, "validation", particles)
     except TrainingError:
