@@ -13,8 +13,12 @@ from skills.parameter_spaces import ParameterSpace
 
 SWEEP_HEIGHT_M = 0.05  # grip site above the board: low on the objects' feet
 SWEEP_START_CLEARANCE_M = 0.04  # start this far into the free space from the objects
-SWEEP_TILT_DEG = 0.0  # vertical: tipped either way, the wrist hit the free wall or the palm the objects
-SWEEP_OVERTRAVEL_M = -0.02  # stop short of the upright stack: further tips the last object past upright
+# Fingers tipped 5 deg towards the lean wall: a vertical palm leaves the stack at 11-12 deg
+# (the feet slide, the tops stay), 10 deg made the wrist hit the free wall on 5 of 10 seeds.
+SWEEP_TILT_DEG = 5.0
+# Stop 1 cm short of the upright stack: 2 cm short left ~10 deg, going all the way tipped
+# the last object past upright on 3 of 10 seeds (shelf_035 seeds 0-9, benchmarks/README.md).
+SWEEP_OVERTRAVEL_M = -0.01
 PUSH_START_GAP_M = 0.02  # start this far behind the item's end face
 PUSH_TARGET_OVERHANG_M = REQUIRED_OVERHANG_M + 0.025  # aim past the minimum the grasp needs
 TRANSPORT_RELEASE_HEIGHT_M = 0.015
