@@ -390,6 +390,7 @@ def command_collect(args: argparse.Namespace) -> int:
             seed=args.seed,
             out=args.out,
             particles_per_object=args.particles_per_object,
+            near_heuristic_fraction=args.near_heuristic,
         )
     except CollectionError as error:
         print(f"error: {error}", file=sys.stderr)
@@ -482,6 +483,7 @@ def command_bench_control(args: argparse.Namespace) -> int:
                 skills_override=chain,
                 budget_scale=args.budget_scale,
                 oracle_candidates=args.oracle_candidates,
+                prior=None if args.prior == "cell" else args.prior,
                 progress=lambda line: print(line, flush=True),
             )
     except UnsupportedCellError as error:
@@ -683,6 +685,13 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--workers", type=_positive_int, default=2)
     collect.add_argument("--seed", type=_non_negative_int, default=0)
     collect.add_argument("--particles-per-object", type=_positive_int, default=64)
+    collect.add_argument(
+        "--near-heuristic",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="share of episodes whose parameters are the heuristic's plus noise (default 0: all uniform)",
+    )
     collect.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
     collect.set_defaults(handler=command_collect)
 
@@ -702,6 +711,12 @@ def build_parser() -> argparse.ArgumentParser:
     control.add_argument("--skills", help="skill set, e.g. push,transport (default: the cell's)")
     control.add_argument(
         "--budget-scale", type=float, default=1.0, help="multiplies the cell's planner samples"
+    )
+    control.add_argument(
+        "--prior",
+        choices=["cell", "heuristic", "none"],
+        default="cell",
+        help="the planner's search prior: the cell's planner.prior (default), or override it",
     )
     control.add_argument("--json", type=Path)
     control.set_defaults(handler=command_bench_control)

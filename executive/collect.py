@@ -3,7 +3,14 @@
 Every episode ``i`` of a run with seed ``s`` draws, from ``numpy.random.default_rng([s, i])``
 only (so any machine gets the same draws): a shelf width and object count within the
 collection cell's ``collection`` ranges, the cell seed (sizes, densities, tilts), and the
-skill's parameters uniformly within the cell's bounds. Sweep and push start from the settled
+skill's parameters uniformly within the cell's bounds. With ``near_heuristic_fraction`` f > 0,
+each episode also draws whether it is one of the fraction f whose parameters are instead
+the heuristic's for the episode's scene (:mod:`skills.heuristics`) plus Gaussian offsets
+of :data:`NEAR_HEURISTIC_SPREAD` times each bound's width, clipped into the bounds: uniform
+draws over the whole box rarely stand the objects up (sweep: 10 of 256 recorded episodes
+ended below 10 deg), so a model trained on them has never seen the outcome a planner
+wants. These draws come after the uniform ones, so f = 0 reproduces older datasets
+exactly. Sweep and push start from the settled
 scene; transport first runs a heuristic push, unrecorded, and is skipped if that push leaves
 no graspable overhang. The skill then runs in the simulator and the scene is recorded at the
 start and at every key pose reached (see :mod:`models.dynamics_data` for the format).
@@ -37,6 +44,7 @@ FINGER_BOXES = (
     "gripper0_right_right_fingerpad_collision",
 )
 _MAX_DRAWS = 100
+NEAR_HEURISTIC_SPREAD = 0.15  # std of the offsets from the heuristic, as a fraction of each bound's width
 
 
 class CollectionError(Exception):
@@ -52,7 +60,10 @@ class EpisodePlan:
         shelf_width_m: Drawn shelf width.
         object_count: Drawn number of shelf objects.
         cell_seed: Seed of the cell's scene sampling.
-        parameters: Physical skill parameters by name.
+        parameters: Physical skill parameters by name (uniform within the bounds).
+        heuristic_offsets: For an episode drawn near the heuristic, the physical offset of
+            each parameter from the heuristic's value (the worker adds it to the heuristic
+            of the scene it meets); None for a uniform episode.
     """
 
     index: int
@@ -60,9 +71,12 @@ class EpisodePlan:
     object_count: int
     cell_seed: int
     parameters: dict[str, float]
+    heuristic_offsets: dict[str, float] | None = None
 
 
-def plan_episode(cell: LoadedCell, skill: str, seed: int, index: int) -> EpisodePlan:
+def plan_episode(
+    cell: LoadedCell, skill: str, seed: int, index: int, near_heuristic_fraction: float = 0.0
+) -> EpisodePlan:
     """The deterministic draws of episode ``index`` (NumPy only, no simulator)."""
     config = cell.config
     assert config.collection is not None
@@ -81,8 +95,22 @@ def plan_episode(cell: LoadedCell, skill: str, seed: int, index: int) -> Episode
     step = next(s for s in config.skills if s.skill == skill)
     space = ParameterSpace.from_bounds(skill, step.bounds)
     parameters = {name: float(rng.uniform(low, high)) for name, low, high in space.bounds}
+    offsets = None
+    if near_heuristic_fraction > 0:
+        near = float(rng.uniform()) < near_heuristic_fraction
+        normal = rng.standard_normal(len(space.bounds))
+        if near:
+            offsets = {
+                name: float(z * NEAR_HEURISTIC_SPREAD * (high - low))
+                for z, (name, low, high) in zip(normal, space.bounds)
+            }
     return EpisodePlan(
-        index=index, shelf_width_m=width, object_count=count, cell_seed=cell_seed, parameters=parameters
+        index=index,
+        shelf_width_m=width,
+        object_count=count,
+        cell_seed=cell_seed,
+        parameters=parameters,
+        heuristic_offsets=offsets,
     )
 
 
@@ -173,6 +201,7 @@ def _run_episode(plan: EpisodePlan) -> dict:
         "shelf_width_m": plan.shelf_width_m,
         "parameter_names": list(plan.parameters),
         "parameters": list(plan.parameters.values()),
+        "parameter_source": "uniform" if plan.heuristic_offsets is None else "near_heuristic",
     }
     try:
         sim = _sim_for(plan)
@@ -185,6 +214,14 @@ def _run_episode(plan: EpisodePlan) -> dict:
                     f"the push before transport left no graspable overhang ({push.checks.get('overhang_m')} m)"
                 )
                 return record
+        parameters = plan.parameters
+        if plan.heuristic_offsets is not None:
+            heuristic = skills.heuristic(skill)
+            parameters = {
+                name: min(max(heuristic[name] + plan.heuristic_offsets[name], low), high)
+                for name, low, high in skills.space(skill).bounds
+            }
+            record["parameters"] = list(parameters.values())
         gripper_boxes = _gripper_particles_local(sim.model)
         frames, labels = [_frame(sim, gripper_boxes, particles)], ["start"]
 
@@ -193,7 +230,7 @@ def _run_episode(plan: EpisodePlan) -> dict:
             labels.append(label)
 
         robot.on_key_pose_reached = on_reached
-        execution = skills.execution(skill, plan.parameters)
+        execution = skills.execution(skill, parameters)
         start_s = float(sim.data.time)
         execution.run_to_end()
         table_top = sim.cell.config.table.top_height_m
@@ -251,9 +288,13 @@ def collect(
     seed: int,
     out: str | Path,
     particles_per_object: int = 64,
+    near_heuristic_fraction: float = 0.0,
     progress: bool = True,
 ) -> dict:
     """Collects ``episodes`` episodes of ``skill`` into ``out`` (resuming a previous run).
+
+    ``near_heuristic_fraction``: the share of episodes drawn near the heuristic (module
+    docstring).
 
     Returns:
         Counts: ``recorded``, ``skipped``, ``already_done``, and the reasons of skips.
@@ -279,6 +320,8 @@ def collect(
         )
     if episodes < 1 or workers < 1 or particles_per_object < 1:
         raise CollectionError("--episodes, --workers and --particles-per-object must be at least 1")
+    if not 0.0 <= near_heuristic_fraction <= 1.0:
+        raise CollectionError(f"--near-heuristic must lie within 0-1 (got {near_heuristic_fraction})")
     try:
         handle = open_for_writing(
             Path(out),
@@ -287,11 +330,16 @@ def collect(
             cell=cell.config.cell_id,
             particles_per_object=particles_per_object,
             gripper_particles=GRIPPER_PARTICLES_PER_BOX * len(FINGER_BOXES),
+            near_heuristic_fraction=near_heuristic_fraction,
         )
     except DatasetError as error:
         raise CollectionError(str(error)) from None
     done = completed_indices(handle)
-    todo = [plan_episode(cell, skill, seed, index) for index in range(episodes) if index not in done]
+    todo = [
+        plan_episode(cell, skill, seed, index, near_heuristic_fraction)
+        for index in range(episodes)
+        if index not in done
+    ]
     counts = {"recorded": 0, "skipped": 0, "already_done": len(done & set(range(episodes))), "reasons": {}}
     bar = tqdm(
         total=episodes,

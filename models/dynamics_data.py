@@ -3,12 +3,14 @@
 One file ``episodes.h5`` per dataset folder, one group per episode ``ep_000123``.
 
 Root attributes: ``format_version`` (:data:`FORMAT_VERSION`), ``skill``, ``seed``, ``cell``,
-``particles_per_object``, ``gripper_particles``.
+``particles_per_object``, ``gripper_particles``, ``near_heuristic_fraction`` (the share of
+episodes drawn near the heuristic; absent in older files, meaning 0).
 
 Episode group attributes: ``index``, ``status`` (``ok`` or ``skipped``), ``reason`` (why
 skipped, else ""), ``complete`` (set last: a group without it is an interrupted write and is
 dropped on resume), ``cell_seed``, ``shelf_width_m``, ``parameter_names`` and ``parameters``
-(physical units), ``labels`` (the key-pose label of each frame; frame 0 is ``start``),
+(physical units), ``parameter_source`` (``uniform`` or ``near_heuristic``; absent in older
+files, meaning uniform), ``labels`` (the key-pose label of each frame; frame 0 is ``start``),
 ``execution_state`` (how the skill's execution ended: random parameters often end early,
 and the frames up to there are still valid dynamics), ``traceback`` (simulator errors).
 
@@ -103,8 +105,18 @@ class Skipped:
     reason: str
 
 
+ROOT_DEFAULTS = {"near_heuristic_fraction": 0.0}  # root attributes that older files lack
+
+
 def open_for_writing(
-    folder: Path, *, skill: str, seed: int, cell: str, particles_per_object: int, gripper_particles: int
+    folder: Path,
+    *,
+    skill: str,
+    seed: int,
+    cell: str,
+    particles_per_object: int,
+    gripper_particles: int,
+    near_heuristic_fraction: float = 0.0,
 ) -> h5py.File:
     """Opens (creating or resuming) a dataset file; drops interrupted episode groups.
 
@@ -121,10 +133,11 @@ def open_for_writing(
         "cell": cell,
         "particles_per_object": particles_per_object,
         "gripper_particles": gripper_particles,
+        "near_heuristic_fraction": float(near_heuristic_fraction),
     }
     if "format_version" in handle.attrs:
         for key, value in wanted.items():
-            found = handle.attrs.get(key)
+            found = handle.attrs.get(key, ROOT_DEFAULTS.get(key))
             found = found.decode() if isinstance(found, bytes) else found
             if found != value:
                 handle.close()
@@ -149,7 +162,7 @@ def write_episode(handle: h5py.File, record: dict) -> None:
     group = handle.create_group(f"ep_{record['index']:06d}")
     for key in ("index", "status", "reason", "cell_seed", "shelf_width_m"):
         group.attrs[key] = record[key]
-    for key in ("execution_state", "traceback"):
+    for key in ("execution_state", "traceback", "parameter_source"):
         if key in record:
             group.attrs[key] = record[key]
     group.attrs["parameter_names"] = list(record["parameter_names"])

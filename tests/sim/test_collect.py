@@ -1,5 +1,7 @@
 """``executive collect`` end to end on a few episodes: format, resume, determinism."""
 
+import numpy as np
+
 from executive.collect import plan_episode
 from executive.config.loading import load_cell
 from models.dynamics_data import load_dataset
@@ -13,6 +15,21 @@ def test_same_seed_same_draws():
     plans = [plan_episode(cell, "sweep", 0, i) for i in range(30)]
     assert {p.object_count for p in plans} == {2, 3, 4}
     assert all(0.18 <= p.shelf_width_m <= 0.35 for p in plans)
+
+
+def test_near_heuristic_draws_come_after_the_uniform_ones():
+    cell = load_cell("cell_configs/collection.yaml")
+    plain = [plan_episode(cell, "sweep", 0, i) for i in range(40)]
+    mixed = [plan_episode(cell, "sweep", 0, i, near_heuristic_fraction=0.5) for i in range(40)]
+    # Same cells and uniform parameters as a plain run; about half carry heuristic offsets.
+    assert [(p.cell_seed, p.parameters) for p in plain] == [(p.cell_seed, p.parameters) for p in mixed]
+    assert all(p.heuristic_offsets is None for p in plain)
+    near = [p for p in mixed if p.heuristic_offsets is not None]
+    assert 10 <= len(near) <= 30
+    assert mixed == [plan_episode(cell, "sweep", 0, i, near_heuristic_fraction=0.5) for i in range(40)]
+    widths = {"y_m": 0.34, "h_m": 0.07, "d_m": 0.25, "theta_deg": 60.0}  # the collection cell's bounds
+    offsets = [p.heuristic_offsets[name] / width for p in near for name, width in widths.items()]
+    assert 0.08 < float(np.std(offsets)) < 0.25  # NEAR_HEURISTIC_SPREAD = 0.15 of each width
 
 
 def test_collect_push_then_resume(tmp_path):
