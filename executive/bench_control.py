@@ -75,16 +75,18 @@ def _oracle_parameters(
     *,
     seed: int,
     candidates_kept: int = ORACLE_CANDIDATES,
+    prior: str | None = None,
 ):
-    """The GNN's best candidates re-scored by executing each in the simulator."""
+    """The GNN's best candidates (drawn as the planner draws them) re-scored in the simulator."""
+    from models.optimisers import random_candidates
     from models.planner import candidate_costs, outcome_costs
 
     parts = planner.problem(skill, scene)
     problem = parts.problem
     _, budget = planner.budget(skill)
     generator = torch.Generator().manual_seed(seed)
-    candidates = (
-        torch.rand(budget.samples, len(problem.space.names), generator=generator, dtype=torch.float64) * 2 - 1
+    candidates = random_candidates(
+        budget.samples, len(problem.space.names), generator, planner.prior(parts, prior), first=True
     )
     with torch.no_grad():
         costs = torch.cat(
@@ -116,9 +118,13 @@ def run_control(
     skills_override: tuple[str, ...] | None = None,
     budget_scale: float = 1.0,
     oracle_candidates: int = ORACLE_CANDIDATES,
+    prior: str | None = None,
     progress=print,
 ) -> list[TrialResult]:
-    """Runs every (cell, method, seed) chain; see the module docstring."""
+    """Runs every (cell, method, seed) chain; see the module docstring.
+
+    ``prior`` (``heuristic`` or ``none``) overrides each cell's planner prior.
+    """
     from executive.backends.sim.cell import SimCell
     from executive.backends.sim.robot import SimRobot
     from executive.run_setup import load_planner_parts
@@ -169,10 +175,11 @@ def run_control(
                                 scene,
                                 seed=seed,
                                 candidates_kept=oracle_candidates,
+                                prior=prior,
                             )
                             skills = cell_skills(SimRobot(sim))
                         else:
-                            plan, _ = planner.plan(skill, scene, scale=budget_scale, seed=seed)
+                            plan, _ = planner.plan(skill, scene, scale=budget_scale, seed=seed, prior=prior)
                             parameters = plan.parameters
                         trial.plan_time_s[skill] = round(time.perf_counter() - started, 3)
                         outcome = skills.execute(skill, parameters)

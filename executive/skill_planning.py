@@ -15,11 +15,14 @@ import torch
 
 from executive.config.loading import LoadedCell
 from executive.skill_runner import PRIMITIVES, CellSkills
-from models.optimisers import Budget
+from models.optimisers import Budget, Prior
 from models.planner import Plan, PlanningProblem, goal_error_mm, plan
 from models.planning_scene import GoalParticles, goal_particles, planning_scene
 from models.training import load_model
+from skills.context import SkillContext
 from skills.goals import Demonstration, SkillGoal, goals_for
+from skills.heuristics import heuristic_parameters
+from skills.parameter_spaces import ParameterSpace
 from skills.scene import SceneState
 
 CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
@@ -28,6 +31,15 @@ CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
 def default_checkpoint(skill: str, kind: str) -> Path:
     """The shipped checkpoint of ``kind`` (ours, robocraft, object) for ``skill``."""
     return CHECKPOINT_DIR / f"{skill}_{kind}.pt"
+
+
+def heuristic_prior(
+    skill: str, context: SkillContext, space: ParameterSpace, *, fraction: float, spread: float
+) -> Prior:
+    """The search prior of a plan: the skill's heuristic parameters for ``context``."""
+    physical = heuristic_parameters(skill, context, space)
+    vector = torch.tensor([physical[name] for name in space.names], dtype=torch.float64)
+    return Prior(centre=space.to_normalised(vector), fraction=fraction, spread=spread)
 
 
 @dataclass(frozen=True)
@@ -92,13 +104,35 @@ class SkillPlanner:
             time_limit_s=config.time_limit_s,
         )
 
+    def prior(self, parts: ProblemParts, prior: str | None = None) -> Prior | None:
+        """The cell's search prior for ``parts`` (``prior`` overrides the cell's choice)."""
+        config = self.cell.config.planner
+        if (prior or config.prior) == "none":
+            return None
+        problem = parts.problem
+        return heuristic_prior(
+            problem.primitive.name,
+            problem.context,
+            problem.space,
+            fraction=config.prior_fraction,
+            spread=config.prior_spread,
+        )
+
     def plan(
-        self, skill: str, scene: SceneState, *, scale: float = 1.0, seed: int = 0
+        self, skill: str, scene: SceneState, *, scale: float = 1.0, seed: int = 0, prior: str | None = None
     ) -> tuple[Plan, ProblemParts]:
-        """Plans ``skill`` from ``scene`` with the cell's budget (times ``scale``)."""
+        """Plans ``skill`` from ``scene`` with the cell's budget (times ``scale``) and prior."""
         parts = self.problem(skill, scene)
         optimiser, budget = self.budget(skill, scale)
-        return plan(self.models[skill], parts.problem, optimiser=optimiser, budget=budget, seed=seed), parts
+        result = plan(
+            self.models[skill],
+            parts.problem,
+            optimiser=optimiser,
+            budget=budget,
+            seed=seed,
+            prior=self.prior(parts, prior),
+        )
+        return result, parts
 
     @staticmethod
     def particles_of(scene: SceneState, parts: ProblemParts) -> torch.Tensor:

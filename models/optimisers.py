@@ -10,6 +10,12 @@ must be differentiable. Every candidate a method evaluates counts against its bu
 - :func:`cross_entropy_method`: a Gaussian refit to the elite fraction each iteration.
 - :func:`gradient_descent`: the best of a random batch, then Adam through the cost from
   several starts, clamped to the box.
+
+A :class:`Prior` (optional, every method) replaces a share of the random samples with
+Gaussian samples around a known-reasonable point (the skill's heuristic for the scene), and
+evaluates that point itself first. Uniform samples alone rarely land in a narrow good
+region: a useful sweep needs its start, distance and tilt each within a few percent of
+their range, about 1 in 3,000 uniform samples.
 """
 
 from __future__ import annotations
@@ -46,6 +52,22 @@ class Budget:
 
 
 @dataclass(frozen=True)
+class Prior:
+    """Where to look first.
+
+    Attributes:
+        centre: (D,) normalised point, evaluated first.
+        fraction: Share of each batch of random samples drawn around it instead (0-1).
+        spread: Std of those samples per dimension, as a fraction of the box's width (the
+            box [-1, 1] is 2 wide, so 0.15 is a std of 0.3 normalised).
+    """
+
+    centre: torch.Tensor
+    fraction: float = 0.5
+    spread: float = 0.15
+
+
+@dataclass(frozen=True)
 class OptimiserResult:
     """The best parameters found.
 
@@ -66,17 +88,41 @@ def _uniform(count: int, dimension: int, generator: torch.Generator) -> torch.Te
     return torch.rand(count, dimension, generator=generator, dtype=torch.float64) * 2 - 1
 
 
+def random_candidates(
+    count: int, dimension: int, generator: torch.Generator, prior: Prior | None, *, first: bool
+) -> torch.Tensor:
+    """``count`` random candidates (count, D): uniform, or partly around ``prior``.
+
+    Without a prior the draws are exactly :func:`_uniform`'s. With one, the first
+    ``round(fraction * count)`` rows are the prior's Gaussian samples (clamped to the box),
+    and on the ``first`` batch row 0 is the prior's centre itself.
+    """
+    u = _uniform(count, dimension, generator)
+    if prior is None or count == 0:
+        return u
+    near = int(round(prior.fraction * count))
+    if near:
+        noise = torch.randn(near, dimension, generator=generator, dtype=torch.float64)
+        centre = prior.centre.to(torch.float64)
+        u[:near] = (centre + 2 * prior.spread * noise).clamp(-1, 1)
+    if first:
+        u[0] = prior.centre.to(torch.float64).clamp(-1, 1)
+    return u
+
+
 def random_shooting(
-    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator, prior: Prior | None = None
 ) -> OptimiserResult:
-    """Uniform samples in the box; the best one."""
+    """Uniform samples in the box (partly around ``prior``); the best one."""
     started = time.perf_counter()
     best_u, best_cost, evaluated, history = None, float("inf"), 0, []
     batch = max(1, min(budget.samples, 100))  # the time limit is checked between batches
     while evaluated < budget.samples and (
         evaluated == 0 or time.perf_counter() - started < budget.time_limit_s
     ):
-        u = _uniform(min(batch, budget.samples - evaluated), dimension, generator)
+        u = random_candidates(
+            min(batch, budget.samples - evaluated), dimension, generator, prior, first=evaluated == 0
+        )
         with torch.no_grad():
             costs = cost(u)
         evaluated += len(u)
@@ -88,9 +134,13 @@ def random_shooting(
 
 
 def cross_entropy_method(
-    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator, prior: Prior | None = None
 ) -> OptimiserResult:
-    """``iterations`` rounds of samples/iterations candidates from a refitted Gaussian."""
+    """``iterations`` rounds of samples/iterations candidates from a refitted Gaussian.
+
+    The first round is half uniform over the box and half around the box's centre, or
+    with a ``prior``, around the prior (its share of the round).
+    """
     started = time.perf_counter()
     per_iteration = max(2, budget.samples // max(1, budget.iterations))
     elites = max(1, int(round(per_iteration * budget.elite_fraction)))
@@ -106,7 +156,10 @@ def cross_entropy_method(
         noise = torch.randn(count, dimension, generator=generator, dtype=torch.float64)
         u = (mean + std * noise).clamp(-1, 1)
         if iteration == 0:
-            u[: count // 2] = _uniform(count // 2, dimension, generator)  # cover the box once
+            if prior is None:
+                u[: count // 2] = _uniform(count // 2, dimension, generator)  # cover the box once
+            else:
+                u = random_candidates(count, dimension, generator, prior, first=True)
         with torch.no_grad():
             costs = cost(u)
         evaluated += count
@@ -121,13 +174,13 @@ def cross_entropy_method(
 
 
 def gradient_descent(
-    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator, prior: Prior | None = None
 ) -> OptimiserResult:
-    """Random candidates, then Adam from the best ``starts`` of them for the remaining budget."""
+    """Random candidates (partly around ``prior``), then Adam from the best ``starts`` of them."""
     started = time.perf_counter()
     starts = max(1, min(budget.starts, budget.samples // 2))
     initial_count = max(starts, budget.samples // 2)
-    u = _uniform(initial_count, dimension, generator)
+    u = random_candidates(initial_count, dimension, generator, prior, first=True)
     with torch.no_grad():
         costs = cost(u)
     evaluated = initial_count
@@ -156,9 +209,14 @@ def gradient_descent(
 
 
 def optimise(
-    name: str, cost: Cost, dimension: int, budget: Budget, generator: torch.Generator
+    name: str,
+    cost: Cost,
+    dimension: int,
+    budget: Budget,
+    generator: torch.Generator,
+    prior: Prior | None = None,
 ) -> OptimiserResult:
-    """Runs the named optimiser (one of :data:`OPTIMISERS`).
+    """Runs the named optimiser (one of :data:`OPTIMISERS`), optionally with a ``prior``.
 
     Raises:
         ValueError: Unknown name.
@@ -170,4 +228,4 @@ def optimise(
     }
     if name not in methods:
         raise ValueError(f"unknown optimiser {name!r} (expected one of {', '.join(OPTIMISERS)})")
-    return methods[name](cost, dimension, budget, generator)
+    return methods[name](cost, dimension, budget, generator, prior)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import torch
 
 from models.batched_rollout import gripper_layouts_for, rollout_candidates
-from models.optimisers import Budget, optimise
+from models.optimisers import Budget, Prior, optimise
 from models.planning_scene import GoalParticles, PlanningScene
 from models.rigid import fit_rigid_transform
 from skills.context import SkillContext
@@ -169,13 +169,27 @@ def predict(model: torch.nn.Module, problem: PlanningProblem, physical: dict[str
 
 
 def plan(
-    model: torch.nn.Module, problem: PlanningProblem, *, optimiser: str, budget: Budget, seed: int = 0
+    model: torch.nn.Module,
+    problem: PlanningProblem,
+    *,
+    optimiser: str,
+    budget: Budget,
+    seed: int = 0,
+    prior: Prior | None = None,
 ) -> Plan:
-    """Searches the skill's parameters whose predicted outcome best matches the goal."""
+    """Searches the skill's parameters whose predicted outcome best matches the goal.
+
+    ``prior``: where the search looks first (:class:`models.optimisers.Prior`, normalised).
+    """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
     result = optimise(
-        optimiser, lambda u: candidate_costs(model, problem, u), len(problem.space.names), budget, generator
+        optimiser,
+        lambda u: candidate_costs(model, problem, u),
+        len(problem.space.names),
+        budget,
+        generator,
+        prior,
     )
     physical = problem.space.to_physical(result.parameters.detach().to(torch.float64))
     parameters = {name: float(value) for name, value in zip(problem.space.names, physical)}

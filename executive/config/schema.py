@@ -307,6 +307,12 @@ class PlannerBudget(StrictModel):
     samples: Annotated[int, Field(ge=1, le=1_000_000)] = 1000  # candidates in total per plan
     iterations: Annotated[int, Field(ge=1, le=1000)] = 1  # CEM / gradient iterations
     time_limit_s: Annotated[float, Field(gt=0, le=600)] = 2.0  # wall-clock cap per plan, s
+    # Where the search looks first: ``heuristic`` evaluates the skill's heuristic parameters
+    # for the perceived scene and draws ``prior_fraction`` of the random samples around them
+    # (std ``prior_spread`` of each bound's width); ``none`` samples the bounds only.
+    prior: Literal["heuristic", "none"] = "heuristic"
+    prior_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5
+    prior_spread: Annotated[float, Field(gt=0, le=1)] = 0.15
 
 
 class PlannerOverrides(StrictModel):
@@ -316,6 +322,9 @@ class PlannerOverrides(StrictModel):
     samples: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
     iterations: Annotated[int, Field(ge=1, le=1000)] | None = None
     time_limit_s: Annotated[float, Field(gt=0, le=600)] | None = None
+    prior: Literal["heuristic", "none"] | None = None
+    prior_fraction: Annotated[float, Field(ge=0, le=1)] | None = None
+    prior_spread: Annotated[float, Field(gt=0, le=1)] | None = None
 
 
 class SkillFallback(StrictModel):

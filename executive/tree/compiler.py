@@ -20,6 +20,7 @@ Leaves get their services at ``BehaviourTree.setup(services=...)``, never here.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Literal
 
 import py_trees
@@ -43,7 +44,15 @@ MAX_PLAN_TIME_LIMIT_S = 600.0  # the schema's cap on a plan's time limit
 
 
 def _budget(budget: PlannerBudget) -> PlanBudget:
-    return PlanBudget(budget.optimizer, budget.samples, budget.iterations, budget.time_limit_s)
+    return PlanBudget(
+        budget.optimizer,
+        budget.samples,
+        budget.iterations,
+        budget.time_limit_s,
+        budget.prior,
+        budget.prior_fraction,
+        budget.prior_spread,
+    )
 
 
 def _request(
@@ -97,11 +106,10 @@ def _fallback(
             request = _request(
                 step,
                 "planner",
-                PlanBudget(
-                    base.optimizer,
-                    base.samples * REPLAN_BUDGET_FACTOR,
-                    base.iterations,
-                    min(MAX_PLAN_TIME_LIMIT_S, base.time_limit_s * REPLAN_BUDGET_FACTOR),
+                dataclasses.replace(
+                    base,
+                    samples=base.samples * REPLAN_BUDGET_FACTOR,
+                    time_limit_s=min(MAX_PLAN_TIME_LIMIT_S, base.time_limit_s * REPLAN_BUDGET_FACTOR),
                 ),
             )
         label = fallback if mode == "planned" or fallback == "heuristic" else "replan (heuristic: no planner)"

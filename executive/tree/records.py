@@ -24,12 +24,18 @@ class PlanBudget:
         samples: Candidates in total per plan.
         iterations: CEM / gradient iterations.
         time_limit_s: Wall-clock cap per plan (no new batch starts after it), s.
+        prior: ``heuristic`` (search around the heuristic first) or ``none``.
+        prior_fraction: Share of random samples drawn around the prior.
+        prior_spread: Their std, as a fraction of each bound's width.
     """
 
     optimizer: str
     samples: int
     iterations: int
     time_limit_s: float
+    prior: str = "heuristic"
+    prior_fraction: float = 0.5
+    prior_spread: float = 0.15
 
 
 @dataclass(frozen=True)

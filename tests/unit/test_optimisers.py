@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from models.optimisers import OPTIMISERS, Budget, optimise
+from models.optimisers import OPTIMISERS, Budget, Prior, optimise, random_candidates
 
 OPTIMUM = torch.tensor([0.3, -0.5, 0.7, 0.1], dtype=torch.float64)
 
@@ -46,3 +46,38 @@ def test_results_stay_in_the_box():
 def test_unknown_optimiser_is_refused():
     with pytest.raises(ValueError, match="unknown optimiser 'annealing'"):
         optimise("annealing", quadratic, 4, Budget(), torch.Generator())
+
+
+NARROW = torch.tensor([0.62, -0.41, 0.05, 0.83], dtype=torch.float64)
+
+
+def narrow_well(u: torch.Tensor) -> torch.Tensor:
+    """Flat (cost 1) except within ~0.05 of NARROW: a needle that uniform sampling misses."""
+    distance2 = ((u - NARROW) ** 2).sum(-1)
+    return 1.0 - torch.exp(-distance2 / (2 * 0.05**2))
+
+
+@pytest.mark.parametrize("name", OPTIMISERS)
+def test_a_prior_near_a_narrow_optimum_finds_it_where_uniform_samples_do_not(name):
+    budget = Budget(samples=400, iterations=4, starts=8)
+    uniform = optimise(name, narrow_well, 4, budget, torch.Generator().manual_seed(2))
+    prior = Prior(centre=NARROW + torch.tensor([0.05, -0.05, 0.05, -0.03], dtype=torch.float64), spread=0.05)
+    informed = optimise(name, narrow_well, 4, budget, torch.Generator().manual_seed(2), prior)
+    assert uniform.cost > 0.9  # the well is ~1e-5 of the box: uniform samples stay on the plateau
+    assert informed.cost < 0.5
+    assert informed.evaluated <= budget.samples
+
+
+def test_the_prior_centre_is_evaluated_first_and_samples_stay_in_the_box():
+    centre = torch.tensor([0.99, -0.99, 0.0], dtype=torch.float64)
+    samples = random_candidates(200, 3, torch.Generator().manual_seed(0), Prior(centre, 0.5, 0.3), first=True)
+    assert torch.equal(samples[0], centre)
+    assert float(samples.abs().max()) <= 1.0
+    near = samples[1:100]  # the prior's share; the rest are uniform
+    assert float((near - centre).abs().mean()) < float((samples[100:] - centre).abs().mean())
+
+
+def test_without_a_prior_the_draws_are_the_uniform_ones():
+    a = random_candidates(50, 3, torch.Generator().manual_seed(4), None, first=True)
+    b = torch.rand(50, 3, generator=torch.Generator().manual_seed(4), dtype=torch.float64) * 2 - 1
+    assert torch.equal(a, b)
