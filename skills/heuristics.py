@@ -12,7 +12,9 @@ from skills.context import REQUIRED_OVERHANG_M, SkillContext
 from skills.parameter_spaces import ParameterSpace
 
 SWEEP_HEIGHT_M = 0.05  # grip site above the board: low on the objects' feet
-SWEEP_START_CLEARANCE_M = 0.04  # start this far into the free space from the objects
+SWEEP_START_CLEARANCE_M = 0.04  # start this far into the free space from the objects ...
+SWEEP_MIN_START_CLEARANCE_M = 0.02  # ... but closer in a narrow free space, never closer than this,
+SWEEP_WRIST_ROOM_M = 0.035  # so that this much of the free space stays between start and free wall
 # Fingers tipped 5 deg towards the lean wall: a vertical palm leaves the stack at 11-12 deg
 # (the feet slide, the tops stay), 10 deg made the wrist hit the free wall on 5 of 10 seeds.
 SWEEP_TILT_DEG = 5.0
@@ -35,7 +37,9 @@ def heuristic_parameters(skill: str, context: SkillContext, space: ParameterSpac
     """Heuristic parameters of ``skill`` for the perceived ``context``, within bounds."""
     s = float(context.lean_sign)
     if skill == "sweep":
-        start = float(context.free_start_m) + s * SWEEP_START_CLEARANCE_M
+        room = s * (float(context.free_end_m) - float(context.free_start_m))
+        clearance = min(SWEEP_START_CLEARANCE_M, max(SWEEP_MIN_START_CLEARANCE_M, room - SWEEP_WRIST_ROOM_M))
+        start = float(context.free_start_m) + s * clearance
         wall = -s * float(context.shelf_width_m) / 2
         upright_edge = wall + s * float(context.stack_thickness_m)
         target = upright_edge + s * (GRIPPER_HALF_THICKNESS_M - SWEEP_OVERTRAVEL_M)
