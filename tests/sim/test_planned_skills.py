@@ -5,6 +5,9 @@ scene: once with parameters planned by the shipped ``ours`` models against the 2
 demonstration (a reduced sample budget, so the test stays short), once with parameters
 drawn uniformly within the cell's bounds. Success is the item's part of the cell's success
 check (inside the shelf, upright): the 2-skill set never straightens the shelf objects.
+
+The planner runs without its heuristic prior (``prior="none"``): with it, the heuristic is
+the first candidate, and a broken model that scores every candidate alike would still pass.
 """
 
 import numpy as np
@@ -53,7 +56,7 @@ def test_planned_push_and_transport_beat_random_parameters_by_30_points():
 
             def plan(skills, skill, seed=seed):
                 planner = SkillPlanner(cell, skills, demonstration, models)
-                return planner.plan(skill, sim.state(), scale=scale, seed=seed)[0].parameters
+                return planner.plan(skill, sim.state(), scale=scale, seed=seed, prior="none")[0].parameters
 
             planned.append(_chain(cell, sim, plan))
             sim.reset(seed)
