@@ -441,6 +441,18 @@ BAD_CASES: list[tuple[str, Callable[[dict[str, Any]], None], str, str]] = [
         "hard limits",
     ),
     (
+        "planner_prior_unknown",
+        _edits((("planner", "prior"), "demonstration")),
+        "planner.prior",
+        "'heuristic' or 'none'",
+    ),
+    (
+        "planner_prior_fraction_above_one",
+        _edits((("planner", "prior_fraction"), 1.5)),
+        "planner.prior_fraction",
+        "less than or equal to 1",
+    ),
+    (
         "bounds_min_above_max",
         _edits((("skills", 0, "bounds", "h_m"), [0.08, 0.03])),
         "skills[0].bounds",

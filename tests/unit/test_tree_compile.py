@@ -52,6 +52,7 @@ def test_shelf_035_transport_fallbacks_compile_in_order():
     replan = next(leaf for leaf in transport.children[2].children if isinstance(leaf, PlanSkill))
     assert replan.request.budget.samples == 4 * config.planner.samples
     assert replan.request.budget.time_limit_s == 4 * config.planner.time_limit_s
+    assert replan.request.budget.prior == config.planner.prior == "heuristic"  # the prior is kept
     assert isinstance(transport.children[3], StopForOperator)
 
 
@@ -62,7 +63,13 @@ def test_skill_fallback_overrides_bounds_and_budget():
                 "skill": "push",
                 "bounds": PUSH_BOUNDS,
                 "max_duration_s": 10,
-                "fallbacks": [{"skill": "push", "bounds": {"d_m": [0.05, 0.06]}, "planner": {"samples": 50}}],
+                "fallbacks": [
+                    {
+                        "skill": "push",
+                        "bounds": {"d_m": [0.05, 0.06]},
+                        "planner": {"samples": 50, "prior": "none"},
+                    }
+                ],
             }
         ]
     )
@@ -70,6 +77,7 @@ def test_skill_fallback_overrides_bounds_and_budget():
     plan = next(leaf for leaf in fallback.children if isinstance(leaf, PlanSkill))
     assert plan.request.bounds_dict() == {"x_m": (-0.05, 0.05), "y_m": (-0.2, -0.1), "d_m": (0.05, 0.06)}
     assert plan.request.budget.samples == 50 and plan.request.budget.optimizer == "random_shooting"
+    assert plan.request.budget.prior == "none" and plan.request.budget.prior_fraction == 0.5
 
 
 def test_a_fallback_outside_the_vocabulary_is_rejected_at_validate_with_its_path(tmp_path):
