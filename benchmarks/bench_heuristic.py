@@ -5,7 +5,7 @@ Usage: .venv/bin/python benchmarks/bench_heuristic.py [--cells cell_configs/shel
 
 For each cell and seed it runs the skill sequence with heuristic parameters in the
 simulator (one SimCell per cell, reset per seed) and prints, per cell: how often sweep
-reduced the mean tilt, push left the grasp's overhang, transport stowed the item (inside,
+left every shelf object upright and inside, push left the grasp's overhang, transport stowed the item (inside,
 upright, released), the cell's success rate, and the mean robot and wall seconds per
 primitive. Progress is printed per seed.
 """
@@ -26,7 +26,7 @@ from executive.skill_runner import CellSkills
 from executive.success_check import check_success
 from skills.execution import ExecutionState
 
-CHECK_OF = {"sweep": "reduced_tilt", "push": "graspable", "transport": "stowed"}
+CHECK_OF = {"sweep": "shelf_upright", "push": "graspable", "transport": "stowed"}
 
 
 def run_cell(path: str, seeds: list[int], skills: list[str] | None) -> dict:

@@ -144,17 +144,30 @@ class CellSkills:
     def checks(self, skill: str, before: SceneState, after: SceneState) -> dict[str, Any]:
         """What the skill was for, measured on the scenes before and after it.
 
-        sweep: mean shelf-object tilt before and after; push: the item's overhang past the
+        sweep: mean shelf-object tilt before and after, the worst after, and whether every
+        shelf object now stands within the cell's ``max_tilt_deg`` and inside the shelf
+        (``shelf_upright``, the cell success check's part for the shelf objects); push: the item's overhang past the
         table edge and whether it reaches the grasp's need; transport: the item inside the
         shelf, upright, and let go (not between the fingers).
         """
         success = self.cell.config.success
         if skill == "sweep":
             tilt_before, tilt_after = mean_shelf_tilt_deg(before), mean_shelf_tilt_deg(after)
+            shelf_objects = [obj for obj in after.objects if obj.role == "shelf"]
+            leaning = [obj.name for obj in shelf_objects if obj.tilt_deg() > success.max_tilt_deg]
+            outside = [
+                obj.name
+                for obj in shelf_objects
+                if after.shelf.protrusion_m(obj.corners_in_world_m()) > success.in_shelf_margin_m
+            ]
             return {
                 "mean_tilt_before_deg": round(tilt_before, 2),
                 "mean_tilt_after_deg": round(tilt_after, 2),
+                "worst_tilt_deg": round(max((obj.tilt_deg() for obj in shelf_objects), default=0.0), 2),
                 "reduced_tilt": tilt_after < tilt_before,
+                "leaning": leaning,
+                "outside": outside,
+                "shelf_upright": not leaning and not outside,
             }
         item = after.object("item")
         if skill == "push":

@@ -69,7 +69,7 @@ def _request(
 
 
 VERIFY_THRESHOLDS = {
-    "sweep": "shelf tilt reduced",
+    "sweep": "shelf objects upright, <= {tilt:g} deg, inside",
     "push": "item graspable",
     "transport": "item inside, <= {tilt:g} deg, released",
 }

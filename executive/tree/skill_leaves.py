@@ -273,8 +273,9 @@ class ExecuteSkill(CellLeaf):
 class VerifySkill(CellLeaf):
     """Checks that the skill did what it was for, against the cell's thresholds.
 
-    sweep: the shelf objects' mean tilt went down (their worst tilt against ``max_tilt_deg``
-    is reported; the cell's success check applies it); push: the item overhangs the table
+    sweep: every shelf object within ``max_tilt_deg`` of upright and inside the shelf (the
+    cell success check's part for them; an object leaning over a wall top is not inside);
+    push: the item overhangs the table
     edge enough to grasp; transport: the item inside the shelf (within ``in_shelf_margin_m``),
     within ``max_tilt_deg`` of upright and released. Writes ``/steps/<step>/verification``;
     for the step's own skill a pass marks the step succeeded.
@@ -330,15 +331,12 @@ class VerifySkill(CellLeaf):
 
     def _judge(self, checks: dict[str, Any], execution: ExecutionResult) -> tuple[bool, str]:
         if self.skill == "sweep":
-            # NB: the sweep passes when it lowered the shelf objects' tilt; the absolute
-            # max_tilt_deg is the cell's success check (VerifyCell). Judged against
-            # max_tilt_deg here, a sweep that leaves 11 deg (the heuristic's usual result)
-            # would end every run before the item is stowed, and repeating it gains < 0.5 deg.
-            tilts = [obj.tilt_deg() for obj in execution.after.objects if obj.role == "shelf"]
-            worst = max(tilts, default=0.0)
-            return bool(checks["reduced_tilt"]), (
+            problems = [f"{name} leaning" for name in checks["leaning"]]
+            problems += [f"{name} outside" for name in checks["outside"]]
+            return bool(checks["shelf_upright"]), (
                 f"mean shelf tilt {checks['mean_tilt_before_deg']:.1f} -> {checks['mean_tilt_after_deg']:.1f} deg, "
-                f"worst {worst:.1f} (cell max {self.max_tilt_deg:g})"
+                f"worst {checks['worst_tilt_deg']:.1f} (max {self.max_tilt_deg:g})"
+                + (f": {', '.join(problems)}" if problems else "")
             )
         if self.skill == "push":
             return bool(checks["graspable"]), (

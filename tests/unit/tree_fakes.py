@@ -194,7 +194,11 @@ class FakeServices:
             return {
                 "mean_tilt_before_deg": 30.0,
                 "mean_tilt_after_deg": 5.0 if passed else 31.0,
+                "worst_tilt_deg": 5.0 if passed else 31.0,
                 "reduced_tilt": passed,
+                "leaning": [] if passed else ["shelf_0"],
+                "outside": [],
+                "shelf_upright": passed,
             }
         if skill == "push":
             return {"overhang_m": 0.07 if passed else 0.01, "required_overhang_m": 0.045, "graspable": passed}
