@@ -551,7 +551,11 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
     from models.training import TrainingError, load_model
 
     if args.checkpoints:
-        checkpoints = {Path(path).stem: Path(path) for path in args.checkpoints}
+        stems = [Path(path).stem for path in args.checkpoints]
+        checkpoints = {
+            (f"{Path(path).parent.name}/{stem}" if stems.count(stem) > 1 else stem): Path(path)
+            for path, stem in zip(args.checkpoints, stems)
+        }
     else:
         names = args.models.split(",")
         checkpoints = {name: DEFAULT_CHECKPOINT_DIR / f"{args.skill}_{name}.pt" for name in names}
@@ -596,6 +600,17 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
         payload["paired_bootstrap"] = comparisons
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+    if args.record:
+        from models.test_errors import record_test_errors
+
+        record_test_errors(
+            args.record,
+            {str(path): summary[name]["mse_mm2"]["mean"] for name, path in checkpoints.items()},
+            data=str(args.data),
+            split=args.split,
+            episodes=len(episodes),
+        )
+        print(f"test errors recorded in {args.record}")
     if args.figure:
         from models.figures import prediction_figure
 
@@ -774,6 +789,12 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", type=Path)
     evaluate.add_argument("--figure", type=Path, help="PNG comparing predicted and true particles")
     evaluate.add_argument("--figure-episodes", type=_positive_int, default=3)
+    evaluate.add_argument(
+        "--record",
+        type=Path,
+        help="merge each checkpoint's mean test MSE into this JSON (models/checkpoints/test_errors.json "
+        "is what the planner's trust margin reads)",
+    )
     evaluate.set_defaults(handler=command_eval_dynamics)
 
     perception = commands.add_parser("perception", help="the vision pipeline's object database")

@@ -5,7 +5,8 @@ Keys (all always present): ``success`` (bool, from the success check only), ``se
 ``in_shelf``, ``protrusion_m``, ``tilt_deg``, ``position_m`` and ``goal_error_mm`` (null
 until goals exist); ``steps``: per skill step ``skill``, ``params``, ``status``,
 ``attempts``, ``fallbacks`` (what ran), ``plan_time_s``, ``predicted_error_mm``,
-``achieved_error_mm`` (null where not applicable); ``operator_request`` (null, or why the run
+``achieved_error_mm`` (null where not applicable), ``parameter_source`` (``planner``,
+``planner (kept the heuristic prior)``, ``heuristic``; null if not run); ``operator_request`` (null, or why the run
 stopped for a person); ``interrupted`` (null, or the ``node``, ``step`` and ``tick`` a stop
 request preempted). ``--trials`` wraps reports as ``{"trials": [...], "success_rate": x}``.
 """
@@ -36,6 +37,7 @@ def not_run_step(skill: str) -> dict[str, Any]:
         "plan_time_s": None,
         "predicted_error_mm": None,
         "achieved_error_mm": None,
+        "parameter_source": None,
     }
 
 

@@ -34,12 +34,26 @@ def default_checkpoint(skill: str, kind: str) -> Path:
 
 
 def heuristic_prior(
-    skill: str, context: SkillContext, space: ParameterSpace, *, fraction: float, spread: float
+    skill: str,
+    context: SkillContext,
+    space: ParameterSpace,
+    *,
+    fraction: float,
+    spread: float,
+    model: torch.nn.Module | None = None,
+    trust_margin: str = "none",
 ) -> Prior:
-    """The search prior of a plan: the skill's heuristic parameters for ``context``."""
+    """The search prior of a plan: the skill's heuristic parameters for ``context``.
+
+    ``trust_margin="test_error"`` sets the prior's margin to ``model``'s measured test MSE
+    (``model.test_mse_mm2``, in m^2 like the cost; 0 if it was never measured).
+    """
     physical = heuristic_parameters(skill, context, space)
     vector = torch.tensor([physical[name] for name in space.names], dtype=torch.float64)
-    return Prior(centre=space.to_normalised(vector), fraction=fraction, spread=spread)
+    margin = 0.0
+    if trust_margin == "test_error" and getattr(model, "test_mse_mm2", None) is not None:
+        margin = float(model.test_mse_mm2) * 1e-6
+    return Prior(centre=space.to_normalised(vector), fraction=fraction, spread=spread, margin=margin)
 
 
 @dataclass(frozen=True)
@@ -116,6 +130,8 @@ class SkillPlanner:
             problem.space,
             fraction=config.prior_fraction,
             spread=config.prior_spread,
+            model=self.models[problem.primitive.name],
+            trust_margin=config.trust_margin,
         )
 
     def plan(

@@ -60,11 +60,14 @@ class Prior:
         fraction: Share of each batch of random samples drawn around it instead (0-1).
         spread: Std of those samples per dimension, as a fraction of the box's width (the
             box [-1, 1] is 2 wide, so 0.15 is a std of 0.3 normalised).
+        margin: Trust margin in cost units: :func:`models.planner.plan` keeps the centre
+            unless the best candidate is predicted to cost at least this much less.
     """
 
     centre: torch.Tensor
     fraction: float = 0.5
     spread: float = 0.15
+    margin: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,9 @@ class Plan:
         evaluated: Candidates evaluated.
         plan_time_s: Wall time of the search.
         optimiser: Which optimiser ran.
+        kept_prior: The prior's centre was kept: no candidate was predicted to beat it by
+            the prior's trust margin.
+        prior_cost: The prior centre's cost (None without a prior).
         history: Best cost after each batch.
     """
 
@@ -78,6 +81,8 @@ class Plan:
     plan_time_s: float
     optimiser: str
     history: tuple[float, ...]
+    kept_prior: bool = False
+    prior_cost: float | None = None
 
 
 def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
@@ -180,6 +185,9 @@ def plan(
     """Searches the skill's parameters whose predicted outcome best matches the goal.
 
     ``prior``: where the search looks first (:class:`models.optimisers.Prior`, normalised).
+    Its centre is kept unless the best candidate is predicted to cost less by more than the
+    prior's ``margin``: a model whose predictions are off by more than the gain it predicts
+    cannot tell which of the two is better (``Plan.kept_prior``).
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
@@ -191,16 +199,24 @@ def plan(
         generator,
         prior,
     )
-    physical = problem.space.to_physical(result.parameters.detach().to(torch.float64))
+    chosen, cost, kept_prior, prior_cost = result.parameters.detach(), result.cost, False, None
+    if prior is not None:
+        with torch.no_grad():
+            prior_cost = float(candidate_costs(model, problem, prior.centre[None].to(torch.float64))[0])
+        if cost > prior_cost - prior.margin:
+            chosen, cost, kept_prior = prior.centre, prior_cost, True
+    physical = problem.space.to_physical(chosen.to(torch.float64))
     parameters = {name: float(value) for name, value in zip(problem.space.names, physical)}
     predicted = predict(model, problem, parameters)
     return Plan(
         parameters=parameters,
-        cost=result.cost,
+        cost=cost,
         predicted_particles=predicted,
         predicted_error_mm=goal_error_mm(predicted, problem.goal),
         evaluated=result.evaluated,
         plan_time_s=time.perf_counter() - started,
         optimiser=optimiser,
         history=result.history,
+        kept_prior=kept_prior,
+        prior_cost=prior_cost,
     )

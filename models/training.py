@@ -27,6 +27,8 @@ import torch
 from models.dynamics_data import load_dataset
 from models.gripper_layout import layouts_from_episodes
 from models.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
+from models.test_errors import FILE_NAME as TEST_ERRORS_FILE
+from models.test_errors import RecordedErrorsError, read_test_errors
 from models.transitions import TransitionBatch, collate, episode_transitions
 
 MAX_OBJECTS = 5  # 4 shelf objects and the item
@@ -289,6 +291,10 @@ def train(
 def load_model(path: str | Path) -> torch.nn.Module:
     """Loads a checkpoint written by :func:`train`.
 
+    The model gets ``gripper_layouts`` (per key-pose label), ``figures`` (its training run)
+    and ``test_mse_mm2`` (its measured test error from ``test_errors.json`` beside it,
+    :mod:`models.test_errors`; None if not measured).
+
     Raises:
         TrainingError: Missing file or not one of this project's checkpoints.
     """
@@ -308,4 +314,9 @@ def load_model(path: str | Path) -> torch.nn.Module:
         for label, layout in checkpoint.get("gripper_layouts", {}).items()
     }
     model.figures = checkpoint.get("figures", {})
+    try:
+        recorded = read_test_errors(Path(path).parent / TEST_ERRORS_FILE)
+    except RecordedErrorsError as error:
+        raise TrainingError(str(error)) from None
+    model.test_mse_mm2 = recorded.get(Path(path).name)  # None when not measured
     return model

@@ -313,6 +313,9 @@ class PlannerBudget(StrictModel):
     prior: Literal["heuristic", "none"] = "heuristic"
     prior_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5
     prior_spread: Annotated[float, Field(gt=0, le=1)] = 0.15
+    # ``test_error``: keep the prior unless the model predicts a gain larger than its own
+    # measured test MSE (models/checkpoints/test_errors.json); ``none``: the best prediction wins.
+    trust_margin: Literal["test_error", "none"] = "test_error"
 
 
 class PlannerOverrides(StrictModel):
@@ -325,6 +328,7 @@ class PlannerOverrides(StrictModel):
     prior: Literal["heuristic", "none"] | None = None
     prior_fraction: Annotated[float, Field(ge=0, le=1)] | None = None
     prior_spread: Annotated[float, Field(gt=0, le=1)] | None = None
+    trust_margin: Literal["test_error", "none"] | None = None
 
 
 class SkillFallback(StrictModel):

@@ -52,6 +52,7 @@ def _budget(budget: PlannerBudget) -> PlanBudget:
         budget.prior,
         budget.prior_fraction,
         budget.prior_spread,
+        budget.trust_margin,
     )
 
 

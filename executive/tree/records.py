@@ -27,6 +27,8 @@ class PlanBudget:
         prior: ``heuristic`` (search around the heuristic first) or ``none``.
         prior_fraction: Share of random samples drawn around the prior.
         prior_spread: Their std, as a fraction of each bound's width.
+        trust_margin: ``test_error`` (keep the prior unless the predicted gain exceeds the
+            model's test MSE) or ``none``.
     """
 
     optimizer: str
@@ -36,6 +38,7 @@ class PlanBudget:
     prior: str = "heuristic"
     prior_fraction: float = 0.5
     prior_spread: float = 0.15
+    trust_margin: str = "test_error"
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,8 @@ class PlannedParameters:
         plan_time_s: Wall time of the search, s; None for heuristics.
         evaluated: Candidates evaluated; None for heuristics.
         optimizer: Which optimiser ran; None for heuristics.
+        kept_prior: The planner kept its prior (the heuristic): no candidate was predicted
+            to beat it by the model's trust margin; None for heuristics.
         problem: The planner's problem (for the achieved error); opaque to the tree.
     """
 
@@ -85,6 +90,7 @@ class PlannedParameters:
     plan_time_s: float | None = None
     evaluated: int | None = None
     optimizer: str | None = None
+    kept_prior: bool | None = None
     problem: Any = field(default=None, compare=False, repr=False)
 
     def summary(self) -> str:
@@ -92,9 +98,14 @@ class PlannedParameters:
         values = ", ".join(f"{name}={value:.4g}" for name, value in self.parameters.items())
         if self.source == "heuristic":
             return f"heuristic {values}"
+        kept = (
+            " (kept the heuristic prior: no predicted gain beyond the model's error)"
+            if self.kept_prior
+            else ""
+        )
         return (
             f"cost {self.cost:.5f}, predicted {self.predicted_error_mm:.1f} mm, "
-            f"{self.evaluated} candidates in {self.plan_time_s:.1f} s: {values}"
+            f"{self.evaluated} candidates in {self.plan_time_s:.1f} s{kept}: {values}"
         )
 
 
@@ -163,6 +174,8 @@ class StepRecord:
         plan_time_s: Planning time of that attempt, s (None for heuristics).
         predicted_error_mm: Its predicted goal error, mm.
         achieved_error_mm: Its achieved goal error, mm.
+        parameter_source: Where that attempt's parameters came from: ``planner``,
+            ``planner (kept the heuristic prior)`` or ``heuristic``.
         reason: Why the last attempt failed.
         checks: The last verification's measurements.
         robot_time_s: Robot time of the last execution, s.
@@ -177,6 +190,7 @@ class StepRecord:
     plan_time_s: float | None = None
     predicted_error_mm: float | None = None
     achieved_error_mm: float | None = None
+    parameter_source: str | None = None
     reason: str | None = None
     checks: dict[str, Any] = field(default_factory=dict)
     robot_time_s: float | None = None

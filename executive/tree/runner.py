@@ -84,6 +84,7 @@ def step_entry(record: StepRecord | None, skill: str, *, interrupted: bool) -> d
         "plan_time_s": record.plan_time_s,
         "predicted_error_mm": record.predicted_error_mm,
         "achieved_error_mm": record.achieved_error_mm,
+        "parameter_source": record.parameter_source,
         "reason": None if status == "succeeded" else record.reason,
         "checks": record.checks,
         "robot_time_s": record.robot_time_s,

@@ -154,6 +154,8 @@ class CellServices:
                 space,
                 fraction=request.budget.prior_fraction,
                 spread=request.budget.prior_spread,
+                model=self.planner.models[request.skill],
+                trust_margin=request.budget.trust_margin,
             )
         result = plan(
             self.planner.models[request.skill],
@@ -172,6 +174,7 @@ class CellServices:
             plan_time_s=float(result.plan_time_s),
             evaluated=int(result.evaluated),
             optimizer=result.optimiser,
+            kept_prior=result.kept_prior if prior is not None else None,
             problem=parts,
         )
 

@@ -146,6 +146,9 @@ class PlanSkill(CellLeaf):
                 predicted_error_mm=None
                 if planned.predicted_error_mm is None
                 else round(planned.predicted_error_mm, 2),
+                parameter_source=planned.source
+                if not planned.kept_prior
+                else "planner (kept the heuristic prior)",
             )
         self.feedback_message = planned.summary()
         return Status.SUCCESS

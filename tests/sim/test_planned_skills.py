@@ -11,6 +11,7 @@ the first candidate, and a broken model that scores every candidate alike would 
 """
 
 import numpy as np
+import pytest
 
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
@@ -67,3 +68,30 @@ def test_planned_push_and_transport_beat_random_parameters_by_30_points():
             random.append(_chain(cell, sim, draw))
     print(f"planned {sum(planned)}/10, random {sum(random)}/10")
     assert sum(planned) - sum(random) >= 3, (planned, random)
+
+
+def test_the_trust_margin_keeps_the_heuristic_unless_the_predicted_gain_exceeds_it():
+    """A margin larger than any cost keeps the prior; margin 0 takes the best prediction."""
+    import dataclasses
+
+    from models.optimisers import Budget
+    from models.planner import plan
+
+    cell = load_cell("cell_configs/shelf_035.yaml")
+    demonstration = demonstration_for(("push", "transport"))
+    models = load_planner_parts(cell)[1]
+    with SimCell(cell, SEEDS[0]) as sim:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        planner = SkillPlanner(cell, skills, demonstration, models)
+        parts = planner.problem("push", sim.state())
+        prior = planner.prior(parts)
+        assert prior is not None and prior.margin == pytest.approx(models["push"].test_mse_mm2 * 1e-6)
+        budget = Budget(samples=48, time_limit_s=60.0)
+        free = plan(models["push"], parts.problem, optimiser="random_shooting", budget=budget,
+                    prior=dataclasses.replace(prior, margin=0.0))  # fmt: skip
+        strict = plan(models["push"], parts.problem, optimiser="random_shooting", budget=budget,
+                      prior=dataclasses.replace(prior, margin=1.0))  # fmt: skip
+    assert strict.kept_prior and strict.cost == pytest.approx(strict.prior_cost)
+    centre = parts.problem.space.to_physical(prior.centre)
+    assert [strict.parameters[n] for n in parts.problem.space.names] == pytest.approx(centre.tolist())
+    assert free.cost <= free.prior_cost  # the prior was evaluated; the best is no worse

@@ -1,0 +1,67 @@
+"""Each shipped checkpoint's measured test error, for the planner's trust margin.
+
+``models/checkpoints/test_errors.json`` maps a checkpoint's file name to its rollout MSE on
+the dynamics test set (mm^2, mean over episodes, as in Table 1) and where it was measured.
+It is written by ``executive eval-dynamics ... --record models/checkpoints/test_errors.json``
+(see ``models/checkpoints/README.md``) and read by :func:`models.training.load_model`,
+which attaches the figure as ``model.test_mse_mm2`` (None for a checkpoint not listed).
+
+Format::
+
+    {"format": "test-errors/1",
+     "checkpoints": {"sweep_ours.pt": {"test_mse_mm2": 1799.4, "data": "data/sweep/test",
+                                       "split": "all", "episodes": 55}, ...}}
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+FORMAT = "test-errors/1"
+FILE_NAME = "test_errors.json"
+
+
+class RecordedErrorsError(Exception):
+    """A test-errors file that cannot be used; one line naming the file and the problem."""
+
+
+def read_test_errors(path: str | Path) -> dict[str, float]:
+    """Checkpoint file name -> test MSE (mm^2); empty if the file does not exist.
+
+    Raises:
+        RecordedErrorsError: The file exists but is malformed.
+    """
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        payload = json.loads(path.read_text())
+        if payload.get("format") != FORMAT:
+            raise RecordedErrorsError(f"{path}: format is {payload.get('format')!r}, expected {FORMAT!r}")
+        return {name: float(entry["test_mse_mm2"]) for name, entry in payload["checkpoints"].items()}
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as error:
+        raise RecordedErrorsError(
+            f"{path}: not a test-errors file ({type(error).__name__}: {error})"
+        ) from None
+
+
+def record_test_errors(
+    path: str | Path, mse_mm2_by_checkpoint: dict[str, float], *, data: str, split: str, episodes: int
+) -> None:
+    """Merges measured test MSEs (checkpoint path -> mm^2) into ``path`` (written atomically)."""
+    path = Path(path)
+    read_test_errors(path)  # refuses to overwrite a malformed file
+    payload = json.loads(path.read_text()) if path.exists() else {"format": FORMAT, "checkpoints": {}}
+    for checkpoint, mse in mse_mm2_by_checkpoint.items():
+        payload["checkpoints"][Path(checkpoint).name] = {
+            "test_mse_mm2": round(float(mse), 2),
+            "data": data,
+            "split": split,
+            "episodes": episodes,
+        }
+    payload["checkpoints"] = dict(sorted(payload["checkpoints"].items()))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(json.dumps(payload, indent=2) + "\n")
+    temporary.replace(path)
