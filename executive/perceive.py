@@ -20,7 +20,13 @@ import cv2
 import numpy as np
 
 from executive.config.loading import LoadedCell
-from executive.vision import camera_model, cell_geometry, object_views, rotation_error_deg
+from executive.vision import (
+    camera_model,
+    cell_geometry,
+    contrast_threshold,
+    object_views,
+    rotation_error_deg,
+)
 from perception.annotation import annotate_frame
 from perception.object_database import DatabaseError, ObjectDatabase
 from perception.pipeline import FrameResult, PosePipeline
@@ -85,7 +91,13 @@ def perceive_scene(sim, database: ObjectDatabase) -> PerceptionReport:
             continue
         camera = SimRenderedCamera(sim, camera_config.name)
         image = camera.capture()
-        result = pipeline.perceive(camera.name, camera_model(camera_config), image, views[camera.name])
+        result = pipeline.perceive(
+            camera.name,
+            camera_model(camera_config),
+            image,
+            views[camera.name],
+            contrast_threshold=contrast_threshold(camera.name),
+        )
         frames[camera.name] = (image, result)
         ms_per_frame[camera.name] = round(result.duration_ms, 2)
         for detection in result.detections:

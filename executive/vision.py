@@ -15,11 +15,26 @@ import numpy as np
 
 from executive.config.schema import CameraConfig, CellConfig
 from perception.camera_model import Intrinsics, PinholeCamera
+from perception.features import DEFAULT_CONTRAST_THRESHOLD
 from perception.pipeline import CellGeometry, ObjectView
 from skills.scene import ShelfGeometry
 
 TABLE_CAMERA = "top"  # the camera over the table: finds the item (x, y, yaw)
 SHELF_CAMERA = "side"  # the camera facing the shelf: finds the shelf objects (y, z, roll)
+
+# SIFT contrast threshold per camera. NB: the shelf camera looks into the shelf's shaded
+# inside: the shelf objects' front faces reach about half the brightness and half the
+# grey-level spread of their head-on lit references (std 18-22 vs 37-41 grey levels,
+# measured on seed 0 of setup_a/b/d/f and shelf_035), so OpenCV's 0.04 dropped most of
+# their keypoints (the 2.8 cm book's spine kept 11-17 matches). 0.015 (below the 0.02 the
+# contrast ratio alone gives, for the dimmest faces) was chosen on dev seeds 0-9 of every
+# task cell from 0.04 / 0.02 / 0.015 / 0.01; the table camera's item is lit and keeps 0.04.
+SIFT_CONTRAST_THRESHOLD = {TABLE_CAMERA: DEFAULT_CONTRAST_THRESHOLD, SHELF_CAMERA: 0.015}
+
+
+def contrast_threshold(camera_name: str) -> float:
+    """SIFT's contrast threshold for a cell camera (OpenCV's default for unknown names)."""
+    return SIFT_CONTRAST_THRESHOLD.get(camera_name, DEFAULT_CONTRAST_THRESHOLD)
 
 
 def camera_model(config: CameraConfig) -> PinholeCamera:
@@ -130,7 +145,11 @@ class VisionPerceiver:
                     continue
                 camera = SimRenderedCamera(self.sim, camera_name)
                 result = pipeline.perceive(
-                    camera_name, camera_model(cameras[camera_name]), camera.capture(), views
+                    camera_name,
+                    camera_model(cameras[camera_name]),
+                    camera.capture(),
+                    views,
+                    contrast_threshold=contrast_threshold(camera_name),
                 )
                 for detection in result.detections:
                     if detection.found and detection.state is not None:

@@ -9,6 +9,9 @@ import numpy as np
 
 RATIO_TEST = 0.75  # Lowe's ratio: best match distance must be below this times the second best
 RANSAC_REPROJECTION_PX = 3.0  # RANSAC inlier threshold, px in the camera image
+# SIFT's contrast threshold (OpenCV's, divided by its 3 layers per octave inside): extrema
+# of the difference of Gaussians weaker than this are dropped. 0.04 is OpenCV's default.
+DEFAULT_CONTRAST_THRESHOLD = 0.04
 
 
 @dataclass(frozen=True)
@@ -49,20 +52,27 @@ class HomographyFit:
         return int(self.inliers.sum())
 
 
-_SIFT = None
+_SIFT: dict[float, cv2.SIFT] = {}  # one detector per contrast threshold
 
 
-def _sift() -> cv2.SIFT:
-    global _SIFT
-    if _SIFT is None:
-        _SIFT = cv2.SIFT_create()
-    return _SIFT
+def _sift(contrast_threshold: float) -> cv2.SIFT:
+    if contrast_threshold not in _SIFT:
+        _SIFT[contrast_threshold] = cv2.SIFT_create(contrastThreshold=contrast_threshold)
+    return _SIFT[contrast_threshold]
 
 
-def detect(image_rgb: np.ndarray) -> Features:
-    """SIFT keypoints and descriptors of an RGB image (H, W, 3) uint8."""
+def detect(image_rgb: np.ndarray, contrast_threshold: float = DEFAULT_CONTRAST_THRESHOLD) -> Features:
+    """SIFT keypoints and descriptors of an RGB image (H, W, 3) uint8 (or gray (H, W)).
+
+    Args:
+        image_rgb: The image.
+        contrast_threshold: SIFT's contrast threshold (see ``DEFAULT_CONTRAST_THRESHOLD``);
+            lower keeps weaker keypoints (more of them on a dim, low-contrast face).
+    """
+    if contrast_threshold <= 0:
+        raise ValueError(f"contrast_threshold must be positive, got {contrast_threshold}")
     gray = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2GRAY) if image_rgb.ndim == 3 else image_rgb
-    keypoints, descriptors = _sift().detectAndCompute(gray, None)
+    keypoints, descriptors = _sift(contrast_threshold).detectAndCompute(gray, None)
     if descriptors is None:
         return Features(np.zeros((0, 2)), np.zeros((0, 128), np.float32))
     return Features(np.array([k.pt for k in keypoints], float), descriptors)

@@ -32,6 +32,7 @@ from perception.faces import (
     reference_points_in_object_m,
 )
 from perception.features import (
+    DEFAULT_CONTRAST_THRESHOLD,
     Features,
     HomographyFit,
     apply_homography,
@@ -149,20 +150,30 @@ class PosePipeline:
         self.database = database
         self.geometry = geometry
         self.min_inliers = min_inliers
-        self._reference_features: dict[tuple[str, str], Features] = {}
+        self._reference_features: dict[tuple[str, str, float], Features] = {}
 
-    def reference_features(self, key: str, face: FaceName) -> tuple[Features, np.ndarray]:
-        """SIFT features of a reference face (computed once) and the image itself."""
+    def reference_features(
+        self, key: str, face: FaceName, contrast_threshold: float = DEFAULT_CONTRAST_THRESHOLD
+    ) -> tuple[Features, np.ndarray]:
+        """SIFT features of a reference face (computed once per contrast threshold) and the
+        image itself."""
         entry = self.database.entry(key)
         if face not in entry.faces:
             raise KeyError(f"database entry {key!r} has no {face} face")
         image = entry.faces[face]
-        if (key, face) not in self._reference_features:
-            self._reference_features[(key, face)] = detect(image)
-        return self._reference_features[(key, face)], image
+        cache_key = (key, face, contrast_threshold)
+        if cache_key not in self._reference_features:
+            self._reference_features[cache_key] = detect(image, contrast_threshold)
+        return self._reference_features[cache_key], image
 
     def perceive(
-        self, camera_name: str, camera: PinholeCamera, image_rgb: np.ndarray, views: list[ObjectView]
+        self,
+        camera_name: str,
+        camera: PinholeCamera,
+        image_rgb: np.ndarray,
+        views: list[ObjectView],
+        *,
+        contrast_threshold: float = DEFAULT_CONTRAST_THRESHOLD,
     ) -> FrameResult:
         """Finds the expected objects in one frame.
 
@@ -171,6 +182,8 @@ class PosePipeline:
             camera: Its calibration.
             image_rgb: The frame, RGB uint8 of shape (H, W, 3).
             views: The objects this camera should see.
+            contrast_threshold: SIFT's contrast threshold for this frame and the reference
+                faces it is matched against (both sides detected alike).
 
         Returns:
             One detection per view, in order.
@@ -181,14 +194,21 @@ class PosePipeline:
             raise ValueError(
                 f"{camera_name}: image is {image_rgb.shape[1]}x{image_rgb.shape[0]}, calibrated for {expected[1]}x{expected[0]}"
             )
-        scene = detect(image_rgb)
-        detections = tuple(self._detect_one(camera_name, camera, scene, view) for view in views)
+        scene = detect(image_rgb, contrast_threshold)
+        detections = tuple(
+            self._detect_one(camera_name, camera, scene, view, contrast_threshold) for view in views
+        )
         return FrameResult(camera_name, detections, (time.perf_counter() - started) * 1000.0, len(scene))
 
     def _detect_one(
-        self, camera_name: str, camera: PinholeCamera, scene: Features, view: ObjectView
+        self,
+        camera_name: str,
+        camera: PinholeCamera,
+        scene: Features,
+        view: ObjectView,
+        contrast_threshold: float,
     ) -> Detection:
-        reference, image = self.reference_features(view.key, view.face)
+        reference, image = self.reference_features(view.key, view.face, contrast_threshold)
         pairs = ratio_matches(reference, scene)
 
         def missing(

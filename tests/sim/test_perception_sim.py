@@ -4,7 +4,9 @@ Tolerances: the benchmark's medians are about 0.5 mm / 0.01 deg (top) and 1 mm /
 (side); a found object here must be within 5 mm and 2 deg, the issue's targets with a
 margin only on the angle. Seeds 0 of setup_a, setup_c, setup_d and setup_f were looked at
 during development (setup_d: the 2.8 cm book and the 4 cm sugar box, thin front faces;
-setup_c and setup_f: the lint roller and the Clorox bottle, which are no cuboids).
+setup_c and setup_f: the lint roller and the Clorox bottle, which are no cuboids). setup_f
+seed 0 holds the book between the Kellogg's box and the leaning lint roller: with OpenCV's
+default SIFT contrast threshold its dim spine gave 11 matches and it was not found.
 """
 
 import json
@@ -23,7 +25,7 @@ from perception.pipeline import ObjectView, PosePipeline
 from tests.cli_helpers import run_executive
 
 
-@pytest.fixture(scope="module", params=["setup_a", "setup_c", "setup_d"])
+@pytest.fixture(scope="module", params=["setup_a", "setup_c", "setup_d", "setup_f"])
 def perceived(request):
     cell = load_cell(f"cell_configs/{request.param}.yaml")
     database = build_reference_database(cell)

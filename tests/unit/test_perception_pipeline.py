@@ -123,3 +123,25 @@ def test_malformed_database_index_is_one_line(tmp_path):
 def test_missing_database_says_how_to_make_one(tmp_path):
     with pytest.raises(DatabaseError, match="build-db"):
         ObjectDatabase.load(tmp_path / "nowhere")
+
+
+def test_a_lower_contrast_threshold_keeps_more_of_a_dim_faces_keypoints():
+    # The shelf camera sees faces at about half their references' brightness and contrast;
+    # here the whole frame is dimmed to a third, with a mean near the shelf's 50 grey levels.
+    position = (-0.26, 0.02, 0.80 + SIZE[2] / 2)
+    dim = (_scene_with_item(position, yaw_deg=4.0).astype(float) / 3 + 10).astype(np.uint8)
+    pipeline = PosePipeline(DATABASE, GEOMETRY)
+    default = pipeline.perceive("top", CAMERA, dim, [VIEW]).detections[0]
+    lower = pipeline.perceive("top", CAMERA, dim, [VIEW], contrast_threshold=0.015).detections[0]
+    assert lower.found and lower.inliers >= 2 * max(default.inliers, 1), (default.inliers, lower.inliers)
+    error_mm = 1000 * np.linalg.norm(np.subtract(lower.state.position_in_world_m, position))
+    assert error_mm < 2.0
+    # References are detected with each frame's threshold (cached per threshold).
+    assert {k[2] for k in pipeline._reference_features} == {0.04, 0.015}
+
+
+def test_a_non_positive_contrast_threshold_is_refused():
+    with pytest.raises(ValueError, match="contrast_threshold"):
+        PosePipeline(DATABASE, GEOMETRY).perceive(
+            "top", CAMERA, np.zeros((480, 640, 3), np.uint8), [VIEW], contrast_threshold=0.0
+        )
