@@ -117,6 +117,7 @@ class VisionPerceiver:
         self.sim = sim
         self.database = database
         self.last_report: dict | None = None
+        self._pipeline = None  # built on the first call; keeps the references' keypoints
 
     def __call__(self):
         from dataclasses import replace
@@ -125,7 +126,9 @@ class VisionPerceiver:
         from perception.pipeline import PosePipeline
 
         config = self.sim.cell.config
-        pipeline = PosePipeline(self.database, cell_geometry(config))
+        if self._pipeline is None:
+            self._pipeline = PosePipeline(self.database, cell_geometry(config))
+        pipeline = self._pipeline
         truth = self.sim.state()
         specs = {placed.spec.name: placed.spec for placed in self.sim.scene_sample.objects}
         cameras = {c.name: c for c in config.cameras}
