@@ -116,7 +116,6 @@ class VisionPerceiver:
     def __init__(self, sim, database):
         self.sim = sim
         self.database = database
-        self.last_report: dict | None = None
         self._pipeline = None  # built on the first call; keeps the references' keypoints
 
     def __call__(self):
