@@ -208,7 +208,7 @@ def _run_episode(plan: EpisodePlan) -> dict:
         robot = SimRobot(sim)
         skills = CellSkills(sim.cell, robot, sim.state)
         if skill == "transport":
-            push = skills.execute("push", skills.heuristic("push"))
+            push = skills.execute("push", skills.heuristic("push"), settle=False)  # as the data always was
             if push.state is not ExecutionState.SUCCEEDED or not push.checks["graspable"]:
                 record["reason"] = (
                     f"the push before transport left no graspable overhang ({push.checks.get('overhang_m')} m)"
@@ -230,7 +230,7 @@ def _run_episode(plan: EpisodePlan) -> dict:
             labels.append(label)
 
         robot.on_key_pose_reached = on_reached
-        execution = skills.execution(skill, parameters)
+        execution = skills.execution(skill, parameters, settle=False)  # the data ends at the last key pose
         start_s = float(sim.data.time)
         execution.run_to_end()
         table_top = sim.cell.config.table.top_height_m

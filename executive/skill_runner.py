@@ -100,8 +100,11 @@ class CellSkills:
         """Heuristic parameters of ``skill`` for the current scene."""
         return heuristic_parameters(skill, self.context(self.perceive()), self.space(skill))
 
-    def execution(self, skill: str, parameters: dict[str, float]) -> SkillExecution:
-        """A not yet started execution of ``skill`` (for callers that tick it themselves)."""
+    def execution(self, skill: str, parameters: dict[str, float], *, settle: bool = True) -> SkillExecution:
+        """A not yet started execution of ``skill`` (for callers that tick it themselves).
+
+        ``settle=False`` ends it at the last key pose instead of when the scene is at rest.
+        """
         return SkillExecution(
             self.robot,
             PRIMITIVES[skill],
@@ -110,15 +113,17 @@ class CellSkills:
             perceive=self.perceive,
             context_of=self.context,
             timeout_s=self.steps[skill].max_duration_s,
+            settle=settle,
         )
 
-    def execute(self, skill: str, parameters: dict[str, float]) -> StepOutcome:
-        """Runs ``skill`` to the end (blocking) and measures its outcome.
+    def execute(self, skill: str, parameters: dict[str, float], *, settle: bool = True) -> StepOutcome:
+        """Runs ``skill`` to the end (blocking) and measures its outcome (``settle``: see
+        :meth:`execution`).
 
         Raises:
             skills.parameter_spaces.ParameterError: Bad parameters (before the robot moves).
         """
-        execution = self.execution(skill, parameters)
+        execution = self.execution(skill, parameters, settle=settle)
         before = self.perceive()
         started = time.perf_counter()
         state = execution.run_to_end()

@@ -13,10 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 
-from skills.scene import SceneState
+from skills.scene import SceneState, lean_sign_of
 
 GRASP_DEPTH_M = 0.03  # how far the finger pads reach past the item's end face
 REQUIRED_OVERHANG_M = 0.045  # grasp depth plus 15 mm so the lower finger clears the table edge
@@ -91,17 +90,13 @@ def context_from_scene(scene: SceneState, *, table_top_m: float, table_edge_y_m:
     item = next(obj for obj in scene.objects if obj.role == "item")
     half_width = shelf.width_m / 2
 
-    rolls, tops, low_ys, high_ys = [], [], [], []
+    tops, low_ys, high_ys = [], [], []
     for obj in shelf_objects:
         corners = shelf.to_shelf_frame(obj.corners_in_world_m())
         tops.append(corners[:, 2].max())
         low_ys.append(corners[:, 1].min())
         high_ys.append(corners[:, 1].max())
-        rotation = shelf_rotation_inverse(shelf.yaw_rad) @ obj.rotation_in_world()
-        up = rotation[:, obj.upright_axis]
-        up = up if up[2] >= 0 else -up
-        rolls.append(up[1])  # > 0: the top leans towards +y
-    lean_sign = 1.0 if (not rolls or float(np.mean(rolls)) <= 0) else -1.0
+    lean_sign = lean_sign_of(scene)
     if shelf_objects:
         free_start = max(high_ys) if lean_sign > 0 else min(low_ys)
     else:
@@ -129,9 +124,3 @@ def context_from_scene(scene: SceneState, *, table_top_m: float, table_edge_y_m:
         table_edge_y_m=_scalar(table_edge_y_m),
         hang_length_m=_scalar(item.size_m[1] - GRASP_DEPTH_M),
     )
-
-
-def shelf_rotation_inverse(yaw_rad: float) -> np.ndarray:
-    """World-to-shelf rotation (3, 3) for a shelf yawed by ``yaw_rad``."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -11,6 +11,12 @@ hangs in the hand, and regenerates the rest with the same key-pose function. Whi
 the item it watches the finger gap: fingers that close past the item's thickness mean the
 item slipped out, and the skill stops and says so. The whole skill must finish within its
 ``timeout_s`` (the paper's T_skl).
+
+After the last key pose (with ``settle``), the arm holds still while the scene settles: it
+perceives every :data:`SETTLE_STEP_S` and ends once no object moved more than
+:data:`SETTLE_TOLERANCE_M` / :data:`SETTLE_TOLERANCE_DEG` since the last look, or after
+:data:`SETTLE_MAX_S`. A swept stack can still be tipping when the arm leaves: measured
+right away it passed at 6 deg, a second later its outer object lay at 49 deg.
 """
 
 from __future__ import annotations
@@ -24,11 +30,15 @@ import numpy as np
 from skills.context import SkillContext
 from skills.parameter_spaces import ParameterSpace
 from skills.primitive import Primitive
-from skills.robot import GoalState, KeyPose, MotionGoal, PostureGoal, Robot
+from skills.robot import GoalState, KeyPose, MotionGoal, PostureGoal, Robot, hold_goal
 from skills.scene import SceneState
 
 SLIP_MARGIN_M = 0.006  # fingers closing this far past the item's thickness: it slipped out
 POSTURE_TIMEOUT_S = 4.0
+SETTLE_STEP_S = 0.25  # robot time between two looks while the scene settles
+SETTLE_TOLERANCE_M = 0.002  # ... settled once no object moved more than this between looks
+SETTLE_TOLERANCE_DEG = 1.0  # ... nor turned more than this
+SETTLE_MAX_S = 3.0  # stop waiting after this long (the verification then measures what it finds)
 
 
 class ExecutionState(enum.Enum):
@@ -50,6 +60,8 @@ class ExecutionRecord:
         reason: Why it failed or was canceled.
         duration_s: Robot time from start to end.
         hang_length_m: Transport only: the hang length measured after the grasp.
+        settle_s: Robot time spent waiting for the scene to settle after the last key pose.
+        settled: Whether it settled within :data:`SETTLE_MAX_S` (None without settling).
     """
 
     key_poses: list[KeyPose] = field(default_factory=list)
@@ -57,6 +69,26 @@ class ExecutionRecord:
     reason: str | None = None
     duration_s: float = 0.0
     hang_length_m: float | None = None
+    settle_s: float = 0.0
+    settled: bool | None = None
+
+
+def _moved(before: SceneState, after: SceneState) -> tuple[float, float]:
+    """Largest displacement (m) and rotation (deg) of any object between two scenes."""
+    from scipy.spatial.transform import Rotation
+
+    moved_m, turned_deg = 0.0, 0.0
+    old = {obj.name: obj for obj in before.objects}
+    for obj in after.objects:
+        if obj.name not in old:
+            continue
+        previous = old[obj.name]
+        moved_m = max(
+            moved_m, float(np.linalg.norm(np.subtract(obj.position_in_world_m, previous.position_in_world_m)))
+        )
+        relative = obj.rotation_in_world() @ previous.rotation_in_world().T
+        turned_deg = max(turned_deg, float(np.degrees(Rotation.from_matrix(relative).magnitude())))
+    return moved_m, turned_deg
 
 
 class SkillExecution:
@@ -71,6 +103,8 @@ class SkillExecution:
         context_of: Turns a scene into the primitive's context.
         timeout_s: T_skl, the time allowed for the whole primitive (robot time).
         reset_posture: Start with a joint-space posture reset.
+        settle: After the last key pose, hold still until the scene settles (the module
+            docstring). Off for data collection, whose last frame is the last key pose.
     """
 
     def __init__(
@@ -84,6 +118,7 @@ class SkillExecution:
         context_of: Callable[[SceneState], SkillContext],
         timeout_s: float,
         reset_posture: bool = True,
+        settle: bool = True,
     ):
         self.robot = robot
         self.primitive = primitive
@@ -93,7 +128,10 @@ class SkillExecution:
         self.context_of = context_of
         self.timeout_s = timeout_s
         self.reset_posture = reset_posture
+        self.settle = settle
         self.record = ExecutionRecord()
+        self._last_look: SceneState | None = None
+        self._settle_started_s = 0.0
         self.state = ExecutionState.RUNNING
         self._phase = ""
         self._started_s = 0.0
@@ -125,6 +163,9 @@ class SkillExecution:
                 )
             if now_s - self._started_s > self.timeout_s:
                 self.robot.cancel()
+                if self._phase == "settle":  # the motion is done; only the waiting ran out
+                    self.record.settled = False
+                    return self._finish(ExecutionState.SUCCEEDED, None)
                 return self._finish(ExecutionState.FAILED, f"exceeded T_skl = {self.timeout_s:g} s")
             return self.state
         self.record.reached.extend((label, self._offset_s + t) for label, t in status.reached)
@@ -168,7 +209,31 @@ class SkillExecution:
         if self._phase == "grasp" and split is not None:
             return self._start_phase_2(split)
         self._holding = False
-        return self._finish(ExecutionState.SUCCEEDED, None)
+        if not self.settle:
+            return self._finish(ExecutionState.SUCCEEDED, None)
+        return self._settle_step()
+
+    def _settle_step(self) -> ExecutionState:
+        """One look at the scene while the arm holds still; ends the execution once settled."""
+        now_s = self.robot.state().time_s
+        scene = self.perceive()
+        if self._phase != "settle":
+            self._settle_started_s = now_s
+        else:
+            moved_m, turned_deg = _moved(self._last_look, scene)
+            waited_s = now_s - self._settle_started_s
+            self.record.settle_s = waited_s
+            if moved_m <= SETTLE_TOLERANCE_M and turned_deg <= SETTLE_TOLERANCE_DEG:
+                self.record.settled = True
+                return self._finish(ExecutionState.SUCCEEDED, None)
+            if waited_s >= SETTLE_MAX_S:
+                self.record.settled = False
+                return self._finish(ExecutionState.SUCCEEDED, None)
+        self._last_look = scene
+        self._phase = "settle"
+        self._offset_s = now_s - self._started_s
+        self.robot.send_goal(hold_goal(self.robot.state(), self.record.key_poses[-1].gripper, SETTLE_STEP_S))
+        return self.state
 
     def _start_phase_2(self, split: int) -> ExecutionState:
         thickness_m = float(self.context.item_size_m[2])

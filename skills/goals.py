@@ -41,6 +41,7 @@ from skills.scene import (
     ObjectState,
     SceneState,
     ShelfGeometry,
+    lean_sign_of,
     matrix_to_quaternion,
     quaternion_to_matrix,
     rotation_about,
@@ -167,19 +168,6 @@ class SkillGoal:
     def of(self, name: str) -> ObjectGoal:
         """The goal of the named scene object."""
         return next(goal for goal in self.objects if goal.name == name)
-
-
-def lean_sign_of(scene: SceneState) -> float:
-    """+1 if the scene's shelf objects lean towards the shelf's -y wall (or none lean), else -1."""
-    rolls = []
-    inverse = rotation_about("z", scene.shelf.yaw_rad).T
-    for obj in scene.objects:
-        if obj.role != "shelf":
-            continue
-        up = (inverse @ obj.rotation_in_world())[:, obj.upright_axis]
-        up = up if up[2] >= 0 else -up
-        rolls.append(up[1])
-    return 1.0 if (not rolls or float(np.mean(rolls)) <= 0) else -1.0
 
 
 def keyframe_from_scene(scene: SceneState, after_skill: str) -> Keyframe:

@@ -88,6 +88,23 @@ class MotionGoal:
     timeout_s: float
 
 
+def hold_goal(state: RobotState, gripper: GripperCommand, duration_s: float) -> MotionGoal:
+    """A goal that holds the end effector where ``state`` has it for ``duration_s``.
+
+    One key pose at the current pose with a zero tolerance, so it is never "reached", and
+    ``required=False``, so its timeout ends it as succeeded: a dwell on any robot that
+    implements the key-pose semantics.
+    """
+    pose = KeyPose(
+        position_in_world_m=tuple(state.position_in_world_m),
+        quaternion_wxyz_in_world=tuple(state.quaternion_wxyz_in_world),
+        settings=KeyPoseSettings(
+            "settle", gripper, tolerance_m=0.0, tolerance_rad=0.0, timeout_s=duration_s, required=False
+        ),
+    )
+    return MotionGoal(key_poses=(pose,), timeout_s=duration_s + 1.0)
+
+
 @dataclass(frozen=True)
 class PostureGoal:
     """Move the arm's joints to a posture (joint-space; undoes the drift of redundant OSC).

@@ -198,3 +198,33 @@ class SceneState:
             if candidate.name == name:
                 return candidate
         raise KeyError(name)
+
+
+LEAN_GAP_TIE_M = 0.01  # side gaps closer than this: the objects' roll decides
+
+
+def lean_sign_of(scene: SceneState) -> float:
+    """+1 when the shelf objects stand or lean at the shelf's -y wall (free space on +y), else -1.
+
+    Decided by where the free space is: the larger of the two gaps between the shelf
+    objects' corners and the side walls. Only when the gaps are within
+    :data:`LEAN_GAP_TIE_M` of each other does the objects' mean roll (which wall their tops
+    lean towards) decide. The roll alone flips for a stack swept upright, whose last few
+    degrees can lean either way, and would put the free space where the objects are.
+    """
+    shelf = scene.shelf
+    shelf_objects = [obj for obj in scene.objects if obj.role == "shelf"]
+    if not shelf_objects:
+        return 1.0
+    half_width = shelf.width_m / 2
+    corners = np.concatenate([shelf.to_shelf_frame(obj.corners_in_world_m()) for obj in shelf_objects])
+    gap_positive = half_width - float(corners[:, 1].max())
+    gap_negative = float(corners[:, 1].min()) + half_width
+    if abs(gap_positive - gap_negative) >= LEAN_GAP_TIE_M:
+        return 1.0 if gap_positive > gap_negative else -1.0
+    inverse = rotation_about("z", shelf.yaw_rad).T
+    rolls = []
+    for obj in shelf_objects:
+        up = (inverse @ obj.rotation_in_world())[:, obj.upright_axis]
+        rolls.append(up[1] if up[2] >= 0 else -up[1])  # > 0: the top leans towards +y
+    return 1.0 if float(np.mean(rolls)) <= 0 else -1.0

@@ -184,6 +184,7 @@ class FakeServices:
             context_of=lambda scene: None,
             timeout_s=request.max_duration_s,
             reset_posture=False,
+            settle=False,  # the tree tests count ticks; settling is tested in test_execution_settle
         )
 
     def checks(self, skill: str, before: SceneState, after: SceneState) -> dict[str, Any]:

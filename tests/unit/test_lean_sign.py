@@ -1,0 +1,62 @@
+"""Which side the free space is on: the larger wall gap, the roll only on a tie."""
+
+import math
+
+import numpy as np
+import pytest
+
+from skills.scene import (
+    ObjectState,
+    SceneState,
+    ShelfGeometry,
+    lean_sign_of,
+    matrix_to_quaternion,
+    rotation_about,
+)
+
+SHELF = ShelfGeometry(
+    position_in_world_m=(0.0, -0.05, 0.81), yaw_rad=0.0, width_m=0.35, depth_m=0.25, inner_height_m=0.40
+)
+SIZE_M = (0.16, 0.04, 0.26)
+
+
+def _box(name: str, y_in_shelf: float, tilt_deg: float) -> ObjectState:
+    """A box standing on the board; positive tilt (about the shelf's x) leans its top towards -y."""
+    rotation = rotation_about("x", math.radians(tilt_deg))
+    return ObjectState(
+        name=name,
+        role="shelf",
+        size_m=SIZE_M,
+        position_in_world_m=tuple(SHELF.to_world_frame(np.array([0.125, y_in_shelf, 0.13]))),
+        quaternion_wxyz_in_world=tuple(matrix_to_quaternion(rotation)),
+        upright_axis=2,
+    )
+
+
+def _scene(*objects):
+    return SceneState(objects=tuple(objects), fixtures=(), shelf=SHELF, gripper=None, time_s=0.0)
+
+
+def test_a_stack_leaning_on_the_negative_wall_has_its_free_space_on_positive_y():
+    scene = _scene(*(_box(f"s{i}", -0.12 + 0.045 * i, 25.0) for i in range(3)))
+    assert lean_sign_of(scene) == 1.0
+
+
+def test_a_swept_stack_tipped_a_few_degrees_back_keeps_its_free_side():
+    """The case that put the transport into the objects: upright at the -y wall, 3 deg towards +y."""
+    scene = _scene(*(_box(f"s{i}", -0.15 + 0.041 * i, -3.0) for i in range(3)))
+    assert lean_sign_of(scene) == 1.0
+
+
+def test_the_mirror_image_is_minus_one():
+    scene = _scene(*(_box(f"s{i}", 0.12 - 0.045 * i, -25.0) for i in range(3)))
+    assert lean_sign_of(scene) == -1.0
+
+
+@pytest.mark.parametrize(("tilt_deg", "sign"), [(4.0, 1.0), (-4.0, -1.0)])
+def test_with_equal_gaps_the_roll_decides(tilt_deg, sign):
+    assert lean_sign_of(_scene(_box("middle", 0.0, tilt_deg))) == sign
+
+
+def test_no_shelf_objects_means_plus_one():
+    assert lean_sign_of(_scene()) == 1.0
