@@ -175,6 +175,10 @@ def command_run(args: argparse.Namespace) -> int:
         return EXIT_TASK_FAILED
     finally:
         signal.signal(signal.SIGINT, previous_handler)
+        from executive.tree.skill_leaves import wait_for_abandoned_plans
+
+        if wait_for_abandoned_plans():  # else the process can abort at exit (exit 134)
+            print("waited for an abandoned plan to reach its time limit", file=sys.stderr)
     if not reports:
         print("interrupted before the first run", file=sys.stderr)
         return EXIT_TASK_FAILED

@@ -25,6 +25,24 @@ WALL_TIMEOUT_FACTOR = 3.0  # wall-clock watchdog: this many times T_skl plus ...
 WALL_TIMEOUT_MARGIN_S = 10.0  # ... this, for a robot whose clock stops (a real arm that hangs)
 
 
+_PLAN_THREADS: set[threading.Thread] = set()
+
+
+def wait_for_abandoned_plans(timeout_s: float = 120.0) -> int:
+    """Joins planning threads still running (abandoned plans); returns how many were waited for.
+
+    Call before the process exits: a daemon thread still inside torch when the interpreter
+    shuts down aborts the process ("terminate called without an active exception", exit
+    134) after the report was written. A plan ends by its own time limit.
+    """
+    alive = [thread for thread in _PLAN_THREADS if thread.is_alive()]
+    deadline = time.monotonic() + timeout_s
+    for thread in alive:
+        thread.join(max(0.0, deadline - time.monotonic()))
+    _PLAN_THREADS.difference_update([thread for thread in _PLAN_THREADS if not thread.is_alive()])
+    return len(alive)
+
+
 def start_in_thread(function, *args: Any, name: str) -> Future:
     """Runs ``function(*args)`` in a daemon thread; its result arrives in the returned future.
 
@@ -42,7 +60,9 @@ def start_in_thread(function, *args: Any, name: str) -> Future:
         except BaseException as error:  # noqa: BLE001 - handed to the leaf, which fails
             future.set_exception(error)
 
-    threading.Thread(target=work, name=name, daemon=True).start()
+    thread = threading.Thread(target=work, name=name, daemon=True)
+    _PLAN_THREADS.add(thread)
+    thread.start()
     return future
 
 

@@ -118,3 +118,16 @@ def test_bad_parameters_fail_the_attempt_before_the_robot_moves():
     tree.tick()
     assert tree.root.status == Status.FAILURE and robot.goals_sent == 0
     assert "could not start" in step_record("push").reason
+
+
+def test_abandoned_plan_threads_are_waited_for_before_exit():
+    import threading
+
+    from executive.tree.skill_leaves import start_in_thread, wait_for_abandoned_plans
+
+    release = threading.Event()
+    future = start_in_thread(lambda: release.wait(5) and "done", name="plan test")
+    assert wait_for_abandoned_plans(timeout_s=0.05) == 1  # still running: waited, not finished
+    release.set()
+    assert future.result(timeout=5) == "done"
+    assert wait_for_abandoned_plans(timeout_s=1.0) == 0
