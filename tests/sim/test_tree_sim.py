@@ -110,6 +110,22 @@ def test_a_stop_request_halts_the_running_leaf_and_cancels_the_robot_goal():
     assert status.state.name == "CANCELED"
 
 
+def test_planned_shelf_035_stows_on_two_seeds_with_the_shipped_models_at_a_tenth_of_the_budget():
+    """The product's job, planned, end to end: success on seeds 4 and 5 (about 30 s each).
+
+    A tenth of the cell's samples keeps this in the default suite; the full-budget figure
+    (19 of 20 seeds) is in the README and in the slow test below.
+    """
+    reports = run_tree_trials(
+        load_cell(CELL), [4, 5], RunOptions(budget_scale=0.1, on_line=lambda line: None)
+    )
+    for report in reports:
+        steps = report["steps"]
+        assert report["success"], (report["seed"], [(s["skill"], s["status"], s["reason"]) for s in steps])
+        assert all(s["parameter_source"].startswith("planner") or s["fallbacks"] for s in steps)
+        assert all(s["plan_time_s"] is not None and s["predicted_error_mm"] is not None for s in steps)
+
+
 @pytest.mark.slow
 def test_planned_run_fills_the_planner_keys_with_a_small_budget():
     """The planned tree with the shipped models at 2 % of the cell's samples.
@@ -129,7 +145,11 @@ def test_planned_run_fills_the_planner_keys_with_a_small_budget():
 
 @pytest.mark.slow
 def test_planned_shelf_035_succeeds_on_several_seeds_with_the_shipped_models():
-    """The issue's figure: the full-budget planned tree stows and proves it (minutes per seed)."""
+    """The issue's figure: the full-budget planned tree stows and proves it (about a minute per seed).
+
+    NB: fails on seed 1 as measured on 2026-12-12 (19 of seeds 0-19 succeed): the planner
+    overrode the heuristic transport and the item pushed shelf_2 over.
+    """
     reports = run_tree_trials(load_cell(CELL), [0, 1, 2])
     assert [r["success"] for r in reports] == [True, True, True], [
         (r["seed"], [(s["skill"], s["status"], s["attempts"], s["fallbacks"]) for s in r["steps"]])
