@@ -175,6 +175,11 @@ class SkillExecution:
             return self._finish(ExecutionState.FAILED, f"{self._phase}: {status.reason}")
         return self._next_phase()
 
+    @property
+    def settling(self) -> bool:
+        """The motion is done and the arm holds still while the scene settles."""
+        return self.state is ExecutionState.RUNNING and self._phase == "settle"
+
     def cancel(self) -> None:
         """Cancels the robot's goal; the execution ends CANCELED."""
         if self.state is ExecutionState.RUNNING:

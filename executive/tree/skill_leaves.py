@@ -225,8 +225,16 @@ class ExecuteSkill(CellLeaf):
         """Called every tick: polls the robot once (the sim advances one control step)."""
         if self._start_error is not None:
             return self._finish("failed", self._start_error, 0.0)
-        state = self._execution.tick()
+        try:
+            state = self._execution.tick()
+        except (RuntimeError, ValueError) as error:  # e.g. vision lost an object while looking
+            self._execution.cancel()
+            return self._finish("failed", f"{self.request.skill}: {error}", 0.0)
         robot_elapsed_s = self.services.robot_state().time_s - self._robot_start_s
+        if state is ExecutionState.RUNNING and self._execution.settling:
+            # The motion is done; SkillExecution bounds the wait (SETTLE_MAX_S, T_skl).
+            self.feedback_message = f"{robot_elapsed_s:.1f} s, settling"
+            return Status.RUNNING
         if state is ExecutionState.RUNNING:
             wall_elapsed_s = time.monotonic() - self._wall_start_s
             wall_limit_s = WALL_TIMEOUT_FACTOR * self.request.max_duration_s + WALL_TIMEOUT_MARGIN_S

@@ -60,3 +60,22 @@ def test_without_settling_it_ends_at_the_last_key_pose():
     perceive = SlidingScene(moving_looks=4)
     execution, robot = _run(perceive, settle=False)
     assert execution.record.settled is None and robot.goals_sent == 1 and perceive.looks == 1
+
+
+def test_t_skl_ends_a_long_settle_as_succeeded():
+    """Once settling, T_skl ends the wait, not the skill: the motion was done (the tree then
+    leaves the settling execution to this bound, ExecuteSkill)."""
+    perceive = SlidingScene(moving_looks=1000)
+    robot = FakeRobot(polls_per_goal=5, poll_s=0.05)
+    execution = SkillExecution(
+        robot,
+        OnePosePrimitive(),
+        ParameterSpace.from_bounds("push", PUSH_BOUNDS),
+        {"x_m": 0.0, "y_m": -0.15, "d_m": 0.05},
+        perceive=perceive,
+        context_of=lambda scene: None,
+        timeout_s=1.0,  # the motion takes 0.25 s; settling would take 3 s
+        reset_posture=False,
+    )
+    assert execution.run_to_end() is ExecutionState.SUCCEEDED
+    assert execution.record.settled is False and execution.record.duration_s == pytest.approx(1.05, abs=0.06)
