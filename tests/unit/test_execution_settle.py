@@ -23,7 +23,7 @@ class SlidingScene:
         return type(base)((box,), (), base.shelf, None, 0.0)
 
 
-def _run(perceive, settle=True):
+def _run(perceive, settle=True, timeout_s=30.0):
     robot = FakeRobot(polls_per_goal=int(round(SETTLE_STEP_S / 0.05)), poll_s=0.05)
     execution = SkillExecution(
         robot,
@@ -32,7 +32,7 @@ def _run(perceive, settle=True):
         {"x_m": 0.0, "y_m": -0.15, "d_m": 0.05},
         perceive=perceive,
         context_of=lambda scene: None,
-        timeout_s=30.0,
+        timeout_s=timeout_s,
         reset_posture=False,
         settle=settle,
     )
@@ -65,17 +65,5 @@ def test_without_settling_it_ends_at_the_last_key_pose():
 def test_t_skl_ends_a_long_settle_as_succeeded():
     """Once settling, T_skl ends the wait, not the skill: the motion was done (the tree then
     leaves the settling execution to this bound, ExecuteSkill)."""
-    perceive = SlidingScene(moving_looks=1000)
-    robot = FakeRobot(polls_per_goal=5, poll_s=0.05)
-    execution = SkillExecution(
-        robot,
-        OnePosePrimitive(),
-        ParameterSpace.from_bounds("push", PUSH_BOUNDS),
-        {"x_m": 0.0, "y_m": -0.15, "d_m": 0.05},
-        perceive=perceive,
-        context_of=lambda scene: None,
-        timeout_s=1.0,  # the motion takes 0.25 s; settling would take 3 s
-        reset_posture=False,
-    )
-    assert execution.run_to_end() is ExecutionState.SUCCEEDED
+    execution, _ = _run(SlidingScene(moving_looks=1000), timeout_s=1.0)  # motion 0.25 s, settling 3 s
     assert execution.record.settled is False and execution.record.duration_s == pytest.approx(1.05, abs=0.06)
