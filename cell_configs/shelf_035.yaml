@@ -73,6 +73,12 @@ planner:
   samples: 1000
   iterations: 1
   time_limit_s: 10.0  # NB: the 2 s target for 1,000 candidates is not met yet on 2 CPU cores (benchmarks/bench_planning.py)
+  # Search from the heuristic first (half the samples around it) and keep it unless the
+  # model predicts a gain beyond its own test error (README, Planning). These are the defaults.
+  prior: heuristic
+  prior_fraction: 0.5
+  prior_spread: 0.15
+  trust_margin: test_error
 model:
   kind: ours
 demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)
