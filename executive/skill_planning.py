@@ -118,9 +118,14 @@ class SkillPlanner:
             time_limit_s=config.time_limit_s,
         )
 
-    def prior(self, parts: ProblemParts, prior: str | None = None) -> Prior | None:
-        """The cell's search prior for ``parts`` (``prior`` overrides the cell's choice)."""
-        config = self.cell.config.planner
+    def prior(self, parts: ProblemParts, prior: str | None = None, settings=None) -> Prior | None:
+        """The search prior for ``parts``.
+
+        ``settings``: anything with the planner section's ``prior``, ``prior_fraction``,
+        ``prior_spread`` and ``trust_margin`` (default: the cell's ``planner``; the tree
+        passes its request's budget); ``prior`` overrides its ``prior``.
+        """
+        config = settings or self.cell.config.planner
         if (prior or config.prior) == "none":
             return None
         problem = parts.problem

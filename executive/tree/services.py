@@ -131,7 +131,6 @@ class CellServices:
         return PlannedParameters(skill=request.skill, source="heuristic", parameters=parameters)
 
     def plan(self, request: SkillRequest, scene: SceneState, seed: int) -> PlannedParameters:
-        from executive.skill_planning import heuristic_prior
         from models.optimisers import Budget
         from models.planner import plan
 
@@ -146,17 +145,7 @@ class CellServices:
             iterations=request.budget.iterations,
             time_limit_s=request.budget.time_limit_s,
         )
-        prior = None
-        if request.budget.prior == "heuristic":
-            prior = heuristic_prior(
-                request.skill,
-                problem.context,
-                space,
-                fraction=request.budget.prior_fraction,
-                spread=request.budget.prior_spread,
-                model=self.planner.models[request.skill],
-                trust_margin=request.budget.trust_margin,
-            )
+        prior = self.planner.prior(parts, settings=request.budget)
         result = plan(
             self.planner.models[request.skill],
             problem,
