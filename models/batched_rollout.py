@@ -7,6 +7,13 @@ pose (:mod:`models.gripper_layout`) and move rigidly to key pose k. This is exac
 and training see the same graph. Tensors only (no per-candidate Python), chunked so the
 dense (B, N, N) distances of :func:`models.graph.build_edges` stay within memory; the whole
 rollout is differentiable with respect to the key poses (gradient-descent planning).
+
+Key poses that do not depend on the parameters (transport's grasp and lift, the first 7 of
+its 14) are the same for every candidate: that shared prefix is rolled once for the whole
+batch and its outcome expanded, which is exact (each candidate's graph is built from its
+own state alone, so a batch row never depends on the others). Not while a gradient is
+taken through a batch of several candidates: equal values need not mean equal dependence on
+the parameters, and the shared rows' gradients would all flow to the first candidate.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ def rollout_candidates(
     *,
     chunk: int = 128,
     bfloat16: bool = True,
+    share_prefix: bool = True,
 ) -> torch.Tensor:
     """Predicted object particles after all key poses, for each candidate.
 
@@ -52,25 +60,61 @@ def rollout_candidates(
         chunk: Candidates per model call.
         bfloat16: Run the networks' layers in bfloat16 (these CPUs have AMX; positions,
             the graph and the rigid fits stay float32).
+        share_prefix: Roll the key poses every candidate shares once (see the module
+            docstring); False rolls every candidate through every key pose (the reference).
 
     Returns:
         (B, M, P, 3): the objects at the last key pose.
     """
+    differentiable = torch.is_grad_enabled() and (positions_m.requires_grad or quaternions_wxyz.requires_grad)
+    prefix = (
+        0
+        if not share_prefix or (differentiable and positions_m.shape[0] > 1)
+        else shared_prefix_length(positions_m, quaternions_wxyz)
+    )
+    dtype = torch.float32
+    current = scene.object_particles[None]
+    position = scene.gripper_position_m.to(dtype)[None]
+    quaternion = scene.gripper_quaternion_wxyz.to(dtype)[None]
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
-        outputs = [
-            _rollout_chunk(
-                model,
-                scene,
-                positions_m[start : start + chunk],
-                quaternions_wxyz[start : start + chunk],
-                layouts,
-            )
-            for start in range(0, positions_m.shape[0], chunk)
-        ]
+        if prefix:
+            current, position, quaternion = _roll(
+                model, scene, current, position, quaternion,
+                positions_m[:1, :prefix], quaternions_wxyz[:1, :prefix], layouts[:prefix],
+            )  # fmt: skip
+        if prefix == positions_m.shape[1]:
+            return current.expand(positions_m.shape[0], -1, -1, -1)
+        outputs = []
+        for start in range(0, positions_m.shape[0], chunk):
+            rows = slice(start, start + chunk)
+            b = positions_m[rows].shape[0]
+            final, _, _ = _roll(
+                model, scene,
+                current.expand(b, -1, -1, -1), position.expand(b, 3), quaternion.expand(b, 4),
+                positions_m[rows, prefix:], quaternions_wxyz[rows, prefix:], layouts[prefix:],
+            )  # fmt: skip
+            outputs.append(final)
     return torch.cat(outputs)
 
 
-def _rollout_chunk(model, scene: PlanningScene, positions_m, quaternions_wxyz, layouts) -> torch.Tensor:
+def shared_prefix_length(positions_m: torch.Tensor, quaternions_wxyz: torch.Tensor) -> int:
+    """How many leading key poses of (B, K, 3) / (B, K, 4) all B candidates share exactly."""
+    with torch.no_grad():
+        same = (positions_m == positions_m[:1]).all(-1).all(0) & (
+            quaternions_wxyz == quaternions_wxyz[:1]
+        ).all(-1).all(0)  # (K,)
+        differs = (~same).nonzero()
+    return int(differs[0]) if len(differs) else int(same.shape[0])
+
+
+def _roll(model, scene: PlanningScene, current, position, quaternion, positions_m, quaternions_wxyz, layouts):
+    """Rolls b candidates from ``current`` (b, M, P, 3) and the commanded gripper pose
+    (b, 3) / (b, 4) through the key poses (b, k, 3) / (b, k, 4), ``layouts`` (k, G, 3)
+    being the layout of the frame each key pose starts from.
+
+    Returns:
+        The objects (b, M, P, 3) and the last commanded pose.
+    """
     b, k = positions_m.shape[:2]
     m = scene.object_particles.shape[0]
     dtype = torch.float32
@@ -78,13 +122,10 @@ def _rollout_chunk(model, scene: PlanningScene, positions_m, quaternions_wxyz, l
     # No padding objects: the models take any object count, and padding would only cost.
     is_item = scene.object_is_item
     fixtures = scene.fixture_particles
-    current = scene.object_particles.expand(b, -1, -1, -1)
-    commanded_position = scene.gripper_position_m.to(dtype).expand(b, 3)
-    commanded_quaternion = scene.gripper_quaternion_wxyz.to(dtype).expand(b, 4)
     valid = torch.ones(b, m, dtype=torch.bool)
     for pose in range(k):
         layout = layouts[pose]  # (G, 3): the frame's finger layout
-        gripper_now = commanded_position[:, None] + rotate_vector(commanded_quaternion[:, None], layout[None])
+        gripper_now = position[:, None] + rotate_vector(quaternion[:, None], layout[None])
         target_position, target_quaternion = positions_m[:, pose], quaternions_wxyz[:, pose]
         gripper_planned = target_position[:, None] + rotate_vector(target_quaternion[:, None], layout[None])
         centres = current.mean(dim=2, keepdim=True)
@@ -100,5 +141,5 @@ def _rollout_chunk(model, scene: PlanningScene, positions_m, quaternions_wxyz, l
             gripper_next=gripper_planned,
         )
         current, _ = model(batch)
-        commanded_position, commanded_quaternion = target_position, target_quaternion
-    return current
+        position, quaternion = target_position, target_quaternion
+    return current, position, quaternion

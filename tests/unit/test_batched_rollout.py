@@ -1,0 +1,89 @@
+"""The batched rollout: rolling the key poses all candidates share once changes nothing."""
+
+from __future__ import annotations
+
+import torch
+
+from models.batched_rollout import rollout_candidates, shared_prefix_length
+from models.particle_gnn import GNNConfig, Normalisation, ParticleGNN
+from models.planning_scene import PlanningScene
+
+OBJECTS, PARTICLES, FIXTURES, GRIPPER = 3, 8, 2, 6
+
+
+def _scene(generator: torch.Generator) -> PlanningScene:
+    centres = torch.tensor([[0.0, 0.0, 0.05], [0.06, 0.0, 0.05], [0.0, 0.08, 0.02]])
+    local = (torch.rand(OBJECTS, PARTICLES, 3, generator=generator) - 0.5) * 0.04
+    fixtures = torch.rand(FIXTURES, PARTICLES, 3, generator=generator) * torch.tensor([0.2, 0.2, 0.0])
+    return PlanningScene(
+        names=("a", "b", "item"),
+        object_particles=centres[:, None] + local,
+        object_local_particles=local,
+        object_is_item=torch.tensor([False, False, True]),
+        object_upright_axis=torch.tensor([2, 2, 2]),
+        fixture_particles=fixtures,
+        gripper_position_m=torch.tensor([0.0, 0.0, 0.15]),
+        gripper_quaternion_wxyz=torch.tensor([1.0, 0.0, 0.0, 0.0]),
+        box_centres_m=centres,
+        box_rotations=torch.eye(3).expand(OBJECTS, 3, 3),
+        box_half_sizes_m=torch.full((OBJECTS, 3), 0.02),
+    )
+
+
+def _model() -> ParticleGNN:
+    torch.manual_seed(0)
+    config = GNNConfig(hidden=16, object_radius_m=0.1, gripper_radius_m=0.1, max_neighbours=4)
+    model = ParticleGNN(
+        config, Normalisation(offset_std_m=0.01, motion_std_m=0.01, gripper_motion_std_m=0.02)
+    )
+    return model.eval()
+
+
+def _key_poses(generator: torch.Generator, candidates: int, shared: int, keys: int):
+    """Key poses of which the first ``shared`` are the same for every candidate."""
+    positions = torch.rand(candidates, keys, 3, generator=generator) * 0.1 + torch.tensor([0.0, 0.0, 0.03])
+    positions[:, :shared] = positions[:1, :shared]
+    quaternions = torch.nn.functional.normalize(
+        torch.tensor([1.0, 0.0, 0.0, 0.0]) + 0.1 * torch.randn(candidates, keys, 4, generator=generator),
+        dim=-1,
+    )
+    quaternions[:, :shared] = quaternions[:1, :shared]
+    return positions, quaternions
+
+
+def test_shared_prefix_length_counts_the_leading_key_poses_every_candidate_shares():
+    generator = torch.Generator().manual_seed(1)
+    for shared in (0, 2, 5):
+        positions, quaternions = _key_poses(generator, 4, shared, 5)
+        assert shared_prefix_length(positions, quaternions) == shared
+    positions, quaternions = _key_poses(generator, 4, 3, 5)
+    quaternions[2, 1] = quaternions[2, 1].flip(0)  # a different orientation alone breaks it
+    assert shared_prefix_length(positions, quaternions) == 1
+
+
+def test_sharing_the_prefix_gives_the_rollout_of_every_candidate_through_every_key_pose():
+    generator = torch.Generator().manual_seed(2)
+    scene, model = _scene(generator), _model()
+    layouts = torch.rand(6, GRIPPER, 3, generator=generator) * 0.02
+    for shared in (0, 3, 5):
+        positions, quaternions = _key_poses(generator, 7, shared, 5)
+        with torch.no_grad():
+            fast = rollout_candidates(model, scene, positions, quaternions, layouts, chunk=3, bfloat16=False)
+            reference = rollout_candidates(
+                model, scene, positions, quaternions, layouts, chunk=3, bfloat16=False, share_prefix=False
+            )
+        assert fast.shape == (7, OBJECTS, PARTICLES, 3)
+        assert torch.allclose(fast, reference, atol=1e-6), (shared, (fast - reference).abs().max())
+        moved = (reference - scene.object_particles).abs().amax()
+        assert moved > 1e-4  # the check is not vacuous: the objects did move
+
+
+def test_a_gradient_through_several_candidates_reaches_each_of_them():
+    generator = torch.Generator().manual_seed(3)
+    scene, model = _scene(generator), _model()
+    layouts = torch.rand(5, GRIPPER, 3, generator=generator) * 0.02
+    positions, quaternions = _key_poses(generator, 3, 4, 4)  # every key pose shared by value
+    positions = positions.clone().requires_grad_(True)
+    rollout_candidates(model, scene, positions, quaternions, layouts, bfloat16=False).sum().backward()
+    per_candidate = positions.grad.abs().sum((1, 2))
+    assert bool((per_candidate > 0).all()), per_candidate  # not all routed to the first candidate
