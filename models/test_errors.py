@@ -5,16 +5,21 @@ the dynamics test set (mm^2, mean over episodes, as in Table 1) and where it was
 It is written by ``executive eval-dynamics ... --record models/checkpoints/test_errors.json``
 (see ``models/checkpoints/README.md``) and read by :func:`models.training.load_model`,
 which attaches the figure as ``model.test_mse_mm2`` (None for a checkpoint not listed).
+Each entry also holds the SHA-256 of the checkpoint file it was measured on: a checkpoint
+retrained or replaced since then is refused (:func:`test_error_of`) rather than planned
+with a margin that belongs to another model.
 
 Format::
 
     {"format": "test-errors/1",
      "checkpoints": {"sweep_ours.pt": {"test_mse_mm2": 1799.4, "data": "data/sweep/test",
-                                       "split": "all", "episodes": 55}, ...}}
+                                       "split": "all", "episodes": 55,
+                                       "sha256": "..."}, ...}}
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -46,6 +51,34 @@ def read_test_errors(path: str | Path) -> dict[str, float]:
         ) from None
 
 
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def test_error_of(checkpoint: str | Path) -> float | None:
+    """The recorded test MSE (mm^2) of a checkpoint, from the test-errors file beside it.
+
+    None if the file or the entry does not exist.
+
+    Raises:
+        RecordedErrorsError: The file is malformed, or the checkpoint's bytes are not those
+            the error was measured on.
+    """
+    checkpoint = Path(checkpoint)
+    path = checkpoint.parent / FILE_NAME
+    errors = read_test_errors(path)
+    if checkpoint.name not in errors:
+        return None
+    recorded = json.loads(path.read_text())["checkpoints"][checkpoint.name].get("sha256")
+    if recorded is not None and recorded != file_sha256(checkpoint):
+        raise RecordedErrorsError(
+            f"{path}: {checkpoint.name} changed since its test error was recorded; re-run "
+            f"executive eval-dynamics ... {checkpoint} --record {path}"
+        )
+    return errors[checkpoint.name]
+
+
 def record_test_errors(
     path: str | Path, mse_mm2_by_checkpoint: dict[str, float], *, data: str, split: str, episodes: int
 ) -> None:
@@ -59,6 +92,7 @@ def record_test_errors(
             "data": data,
             "split": split,
             "episodes": episodes,
+            **({"sha256": file_sha256(checkpoint)} if Path(checkpoint).is_file() else {}),
         }
     payload["checkpoints"] = dict(sorted(payload["checkpoints"].items()))
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -27,8 +27,7 @@ import torch
 from models.dynamics_data import load_dataset
 from models.gripper_layout import layouts_from_episodes
 from models.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
-from models.test_errors import FILE_NAME as TEST_ERRORS_FILE
-from models.test_errors import RecordedErrorsError, read_test_errors
+from models.test_errors import RecordedErrorsError, test_error_of
 from models.transitions import TransitionBatch, collate, episode_transitions
 
 MAX_OBJECTS = 5  # 4 shelf objects and the item
@@ -296,7 +295,8 @@ def load_model(path: str | Path) -> torch.nn.Module:
     :mod:`models.test_errors`; None if not measured).
 
     Raises:
-        TrainingError: Missing file or not one of this project's checkpoints.
+        TrainingError: Missing file, not one of this project's checkpoints, or a checkpoint
+            changed since its test error was recorded.
     """
     if not Path(path).is_file():
         raise TrainingError(f"{path}: checkpoint not found")
@@ -315,8 +315,7 @@ def load_model(path: str | Path) -> torch.nn.Module:
     }
     model.figures = checkpoint.get("figures", {})
     try:
-        recorded = read_test_errors(Path(path).parent / TEST_ERRORS_FILE)
+        model.test_mse_mm2 = test_error_of(path)  # None when not measured
     except RecordedErrorsError as error:
         raise TrainingError(str(error)) from None
-    model.test_mse_mm2 = recorded.get(Path(path).name)  # None when not measured
     return model

@@ -39,3 +39,28 @@ def test_the_shipped_checkpoints_have_their_test_errors():
     for skill in ("sweep", "push", "transport"):
         for kind in ("ours", "ours_full", "robocraft", "object"):
             assert errors[f"{skill}_{kind}.pt"] > 0
+
+
+def test_a_checkpoint_changed_since_its_error_was_recorded_is_refused(tmp_path):
+    from models.test_errors import test_error_of
+
+    checkpoint = tmp_path / "push_ours.pt"
+    checkpoint.write_bytes(b"the weights measured")
+    record_test_errors(
+        tmp_path / "test_errors.json", {str(checkpoint): 26.7}, data="d", split="all", episodes=60
+    )
+    assert test_error_of(checkpoint) == 26.7
+    assert test_error_of(tmp_path / "sweep_ours.pt") is None  # not measured
+    checkpoint.write_bytes(b"retrained weights")
+    with pytest.raises(RecordedErrorsError, match="push_ours.pt changed since its test error was recorded"):
+        test_error_of(checkpoint)
+
+
+def test_the_shipped_test_errors_belong_to_the_shipped_checkpoints():
+    from executive.skill_planning import CHECKPOINT_DIR
+    from models.test_errors import test_error_of
+
+    payload = json.loads((CHECKPOINT_DIR / "test_errors.json").read_text())
+    for name, entry in payload["checkpoints"].items():
+        assert "sha256" in entry, name
+        assert test_error_of(CHECKPOINT_DIR / name) == entry["test_mse_mm2"]
