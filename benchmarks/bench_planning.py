@@ -6,15 +6,20 @@ machine is shared and noisy:
 - ``baseline``: the pre-speed-work path, one candidate at a time through
   :func:`models.evaluation.rollout`-style per-candidate Python collation, padded, float32.
 - ``batched``: :func:`models.batched_rollout.rollout_candidates` (tensor-only, no padding,
-  blocked edges, split first layer), float32 and bfloat16, optionally ``torch.compile``d.
-- seconds per plan of 1,000 candidates (``--candidates``) for each optimiser.
+  blocked edges, split first layer), float32 and bfloat16, then bfloat16 with the key poses
+  all candidates share rolled once (``share_prefix``, transport's first 7 of 14), then that
+  ``torch.compile``d (``--compile``; the one-time compile is timed apart).
+- seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, eager and (with
+  ``--compile``) compiled.
+- ``--kinds``: several checkpoint kinds in the same run (e.g. ``ours,ours_full``: the shipped
+  reduced model against the full one).
 - the simulator's cost per candidate: executing one candidate's skill in the simulated cell
   (wall time), against the model's wall time per candidate.
 
 Usage::
 
-    python benchmarks/bench_planning.py [--skills push,transport] [--checkpoint-dir DIR]
-        [--candidates 1000] [--threads 2] [--compile] [--json PATH]
+    python benchmarks/bench_planning.py [--skills sweep,push,transport] [--kinds ours,ours_full]
+        [--checkpoint-dir DIR] [--candidates 1000] [--threads 2] [--compile] [--json PATH]
 """
 
 from __future__ import annotations
@@ -79,7 +84,9 @@ def baseline_candidates_per_s(model, problem, count: int) -> float:
     return count / (time.perf_counter() - started)
 
 
-def batched_candidates_per_s(model, problem, count: int, *, bfloat16: bool, repeats: int = 2) -> float:
+def batched_candidates_per_s(
+    model, problem, count: int, *, bfloat16: bool, share_prefix: bool = True, repeats: int = 2
+) -> float:
     """Candidates/s of the batched rollout (best of ``repeats``)."""
     generator = torch.Generator().manual_seed(0)
     physical = problem.space.to_physical(
@@ -98,9 +105,22 @@ def batched_candidates_per_s(model, problem, count: int, *, bfloat16: bool, repe
                 poses.quaternions_wxyz_in_world,
                 layouts,
                 bfloat16=bfloat16,
+                share_prefix=share_prefix,
             )
             best = min(best, time.perf_counter() - started)
     return count / best
+
+
+def plan_seconds(model, problem, candidates: int) -> dict:
+    """Seconds, candidates evaluated and cost of one plan per optimiser."""
+    row = {}
+    for optimiser in OPTIMISERS:
+        budget = Budget(samples=candidates, iterations=5, time_limit_s=600)
+        result = plan(model, problem, optimiser=optimiser, budget=budget, seed=0)
+        row[f"{optimiser}_s_per_plan"] = result.plan_time_s
+        row[f"{optimiser}_candidates"] = result.evaluated
+        row[f"{optimiser}_cost"] = result.cost
+    return row
 
 
 def main() -> int:
@@ -108,7 +128,7 @@ def main() -> int:
     parser.add_argument("--cell", default="cell_configs/shelf_035.yaml")
     parser.add_argument("--skills", default="sweep,push,transport")
     parser.add_argument("--checkpoint-dir", type=Path, default=CHECKPOINT_DIR)
-    parser.add_argument("--kind", default="ours")
+    parser.add_argument("--kinds", default="ours", help="checkpoint kinds, {skill}_{kind}.pt")
     parser.add_argument("--candidates", type=int, default=1000)
     parser.add_argument("--baseline-candidates", type=int, default=10)
     parser.add_argument("--threads", type=int, default=2)
@@ -123,75 +143,112 @@ def main() -> int:
     sim = SimCell(cell, args.seed)
     skills = CellSkills(cell, SimRobot(sim), sim.state)
     rows = []
-    for skill in args.skills.split(","):
-        checkpoint = args.checkpoint_dir / f"{skill}_{args.kind}.pt"
-        model = load_model(checkpoint)
-        planner = SkillPlanner(cell, skills, demonstration, {skill: model})
-        sim.reset(args.seed)
-        if skill == "transport":  # transport starts after a push, as in a run
-            skills.execute("push", skills.heuristic("push"))
-        start_scene = sim.state()
-        problem = planner.problem(skill, start_scene).problem
-        row = {"skill": skill, "checkpoint": str(checkpoint), "key_poses": len(problem.primitive.specs)}
-        print(f"[{skill}] baseline ({args.baseline_candidates} candidates) ...", flush=True)
-        row["baseline_candidates_per_s"] = baseline_candidates_per_s(model, problem, args.baseline_candidates)
-        print(f"[{skill}] batched fp32 / bf16 ({args.candidates} candidates) ...", flush=True)
-        row["batched_fp32_candidates_per_s"] = batched_candidates_per_s(
-            model, problem, args.candidates, bfloat16=False
-        )
-        row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(
-            model, problem, args.candidates, bfloat16=True
-        )
-        if args.compile:
-            print(f"[{skill}] compiling ...", flush=True)
-            started = time.perf_counter()
-            model.propagate = torch.compile(model.propagate, dynamic=True)
-            batched_candidates_per_s(model, problem, 64, bfloat16=True, repeats=1)
-            row["compile_s"] = time.perf_counter() - started
-            row["compiled_bf16_candidates_per_s"] = batched_candidates_per_s(
+    sim_seconds: dict[str, float] = {}
+    for kind in args.kinds.split(","):
+        for skill in args.skills.split(","):
+            checkpoint = args.checkpoint_dir / f"{skill}_{kind}.pt"
+            model = load_model(checkpoint)
+            planner = SkillPlanner(cell, skills, demonstration, {skill: model})
+            sim.reset(args.seed)
+            if skill == "transport":  # transport starts after a push, as in a run
+                skills.execute("push", skills.heuristic("push"))
+            start_scene = sim.state()
+            problem = planner.problem(skill, start_scene).problem
+            tag = f"[{kind} {skill}]"
+            row = {
+                "kind": kind,
+                "skill": skill,
+                "checkpoint": str(checkpoint),
+                "key_poses": len(problem.primitive.specs),
+            }
+            print(f"{tag} baseline ({args.baseline_candidates} candidates) ...", flush=True)
+            row["baseline_candidates_per_s"] = baseline_candidates_per_s(
+                model, problem, args.baseline_candidates
+            )
+            print(
+                f"{tag} batched fp32 / bf16 / bf16 sharing the prefix ({args.candidates} candidates) ...",
+                flush=True,
+            )
+            row["batched_fp32_candidates_per_s"] = batched_candidates_per_s(
+                model, problem, args.candidates, bfloat16=False, share_prefix=False
+            )
+            row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(
+                model, problem, args.candidates, bfloat16=True, share_prefix=False
+            )
+            row["shared_prefix_bf16_candidates_per_s"] = batched_candidates_per_s(
                 model, problem, args.candidates, bfloat16=True
             )
-        for optimiser in OPTIMISERS:
-            print(f"[{skill}] plan with {optimiser} ...", flush=True)
-            budget = Budget(samples=args.candidates, iterations=5, time_limit_s=600)
-            result = plan(model, problem, optimiser=optimiser, budget=budget, seed=0)
-            row[f"{optimiser}_s_per_plan"] = result.plan_time_s
-            row[f"{optimiser}_candidates"] = result.evaluated
-            row[f"{optimiser}_cost"] = result.cost
-        print(f"[{skill}] simulator cost of one candidate ...", flush=True)
-        sim_times = []
-        for _ in range(3):
-            sim.reset(args.seed)
-            if skill == "transport":
-                skills.execute("push", skills.heuristic("push"))
-            parameters = skills.heuristic(skill)
-            started = time.perf_counter()
-            skills.execute(skill, parameters)
-            sim_times.append(time.perf_counter() - started)
-        row["simulator_s_per_candidate"] = float(np.median(sim_times))
-        fastest = max(v for k, v in row.items() if k.endswith("candidates_per_s"))
-        row["simulator_over_gnn_cost_ratio"] = row["simulator_s_per_candidate"] * fastest
-        rows.append(row)
+            print(f"{tag} plans, eager ...", flush=True)
+            row.update(
+                {
+                    f"eager_{key}": value
+                    for key, value in plan_seconds(model, problem, args.candidates).items()
+                }
+            )
+            if args.compile:
+                print(f"{tag} compiling ...", flush=True)
+                started = time.perf_counter()
+                model.compile_propagation()
+                batched_candidates_per_s(model, problem, 64, bfloat16=True, repeats=1)
+                row["compile_s"] = time.perf_counter() - started
+                row["compiled_bf16_candidates_per_s"] = batched_candidates_per_s(
+                    model, problem, args.candidates, bfloat16=True
+                )
+                print(f"{tag} plans, compiled ...", flush=True)
+                row.update(
+                    {
+                        f"compiled_{key}": value
+                        for key, value in plan_seconds(model, problem, args.candidates).items()
+                    }
+                )
+            if skill not in sim_seconds:
+                print(f"{tag} simulator cost of one candidate ...", flush=True)
+                sim_times = []
+                for _ in range(3):
+                    sim.reset(args.seed)
+                    if skill == "transport":
+                        skills.execute("push", skills.heuristic("push"))
+                    parameters = skills.heuristic(skill)
+                    started = time.perf_counter()
+                    skills.execute(skill, parameters)
+                    sim_times.append(time.perf_counter() - started)
+                sim_seconds[skill] = float(np.median(sim_times))
+            row["simulator_s_per_candidate"] = sim_seconds[skill]
+            fastest = max(v for k, v in row.items() if k.endswith("candidates_per_s"))
+            row["simulator_over_gnn_cost_ratio"] = row["simulator_s_per_candidate"] * fastest
+            rows.append(row)
     sim.close()
 
     print()
     print(
         f"planning benchmark: {args.cell} seed {args.seed}, {args.threads} threads, {args.candidates} candidates"
     )
+    print("candidates/s of the rollout, and the simulator's cost per candidate over the fastest GNN path:")
     print(
-        "| skill | K | baseline cand/s | batched fp32 | batched bf16 | compiled bf16 | RS s/plan | CEM s/plan | GD s/plan | sim s/cand | sim/GNN |"
+        "| model | skill | K | per-candidate loop | batched fp32 | batched bf16 | + shared prefix | + compiled | compile s | sim s/cand | sim/GNN |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
-        compiled = (
-            f"{row['compiled_bf16_candidates_per_s']:.1f}" if "compiled_bf16_candidates_per_s" in row else "-"
-        )
+        compiled = f"{row['compiled_bf16_candidates_per_s']:.1f}" if "compile_s" in row else "-"
+        compile_s = f"{row['compile_s']:.0f}" if "compile_s" in row else "-"
         print(
-            f"| {row['skill']} | {row['key_poses']} | {row['baseline_candidates_per_s']:.1f} | "
-            f"{row['batched_fp32_candidates_per_s']:.1f} | {row['batched_bf16_candidates_per_s']:.1f} | {compiled} | "
-            f"{row['random_shooting_s_per_plan']:.1f} | {row['cem_s_per_plan']:.1f} | {row['gradient_descent_s_per_plan']:.1f} | "
+            f"| {row['kind']} | {row['skill']} | {row['key_poses']} | {row['baseline_candidates_per_s']:.1f} | "
+            f"{row['batched_fp32_candidates_per_s']:.1f} | {row['batched_bf16_candidates_per_s']:.1f} | "
+            f"{row['shared_prefix_bf16_candidates_per_s']:.1f} | {compiled} | {compile_s} | "
             f"{row['simulator_s_per_candidate']:.2f} | {row['simulator_over_gnn_cost_ratio']:.0f} |"
         )
+    print()
+    print(f"seconds per plan of {args.candidates} candidates (eager / compiled):")
+    print("| model | skill | random shooting | CEM | gradient descent |")
+    print("|---|---|---|---|---|")
+    for row in rows:
+        cells = []
+        for optimiser in OPTIMISERS:
+            text = f"{row[f'eager_{optimiser}_s_per_plan']:.2f}"
+            if "compile_s" in row:
+                text += f" / {row[f'compiled_{optimiser}_s_per_plan']:.2f}"
+            cells.append(text)
+        print(f"| {row['kind']} | {row['skill']} | {' | '.join(cells)} |")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -62,7 +62,8 @@ def summarise(cell: LoadedCell) -> str:
         f"  cameras     {cameras}",
         f"  success     tilt <= {config.success.max_tilt_deg:g} deg, in shelf within {config.success.in_shelf_margin_m:g} m",
         f"  planner     {config.planner.optimizer}, {config.planner.samples} samples, prior {config.planner.prior}, "
-        f"trust margin {config.planner.trust_margin}, model {config.model.kind}",
+        f"trust margin {config.planner.trust_margin}, model {config.model.kind}"
+        f"{' (compiled)' if config.model.compile else ''}",
         f"  perception  {config.perception.source}; seed {config.seed}",
     ]
     return "\n".join(lines)

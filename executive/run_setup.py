@@ -2,7 +2,8 @@
 
 :func:`check_supported` refuses what this build cannot serve (the zenoh robot),
 :func:`load_planner_parts` loads the demonstration and the per-skill dynamics models of a
-planned run (the shipped checkpoints of ``model.kind``, or ``model.checkpoints``), and
+planned run (the shipped checkpoints of ``model.kind``, or ``model.checkpoints``;
+compiled with ``model.compile``), and
 :func:`fill_goal_errors` writes each object's distance to the last planned step's goal into
 a run report. The run itself is the behavior tree's (:mod:`executive.tree.runner`).
 """
@@ -58,6 +59,8 @@ def load_planner_parts(cell: LoadedCell, kind: str | None = None):
             models[step.skill] = load_model(path)
         except TrainingError as error:
             raise UnsupportedCellError(f"model: {error}") from None
+        if config.model.compile:
+            models[step.skill].compile_propagation()
     return demonstration, models
 
 

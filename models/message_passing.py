@@ -53,6 +53,13 @@ class MessagePassingNetwork(nn.Module):
             nn.ModuleList([mlp(2 * hidden, hidden, hidden) for _ in range(steps)]) if pooling else None
         )
 
+    def compile_propagation(self) -> None:
+        """``torch.compile`` :meth:`propagate` for this instance (dynamic shapes: any batch and
+        edge count). Inference only (planning): about 2x faster after a one-time compile of
+        10-30 s on first use (seconds when inductor's on-disk cache is warm); results agree
+        with the eager path to bf16 rounding."""
+        self.propagate = torch.compile(self.propagate, dynamic=True)
+
     def propagate(
         self,
         nodes: torch.Tensor,

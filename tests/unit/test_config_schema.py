@@ -453,6 +453,12 @@ BAD_CASES: list[tuple[str, Callable[[dict[str, Any]], None], str, str]] = [
         "less than or equal to 1",
     ),
     (
+        "model_compile_not_a_bool",
+        _edits((("model", "compile"), "sometimes")),
+        "model.compile",
+        "boolean",
+    ),
+    (
         "bounds_min_above_max",
         _edits((("skills", 0, "bounds", "h_m"), [0.08, 0.03])),
         "skills[0].bounds",
@@ -884,3 +890,15 @@ def test_zenoh_port_above_65535_is_rejected(cell_dir: Path, base_data: dict[str,
     data = mutated(base_data, (("backend",), {**ZENOH_OK, "endpoints": ["tcp/127.0.0.1:99999"]}))
     problems = load_problems(write_cell(cell_dir, data))
     assert [path_of(p) for p in problems] == ["backend.endpoints[0]"]
+
+
+def test_model_compile_compiles_each_planning_model(cell_dir: Path, base_data: dict[str, Any]) -> None:
+    from executive.run_setup import load_planner_parts
+
+    path = write_cell(cell_dir, mutated(base_data, (("model", "compile"), True)))
+    _, models = load_planner_parts(load_cell(path))
+    assert set(models) == {"sweep", "push", "transport"}
+    for model in models.values():  # torch.compile wraps lazily: nothing is compiled until a plan
+        assert hasattr(model.propagate, "_torchdynamo_orig_callable")
+    _, eager = load_planner_parts(load_cell(BASE_CELL))
+    assert not any(hasattr(model.propagate, "_torchdynamo_orig_callable") for model in eager.values())
