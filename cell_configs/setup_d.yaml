@@ -68,7 +68,7 @@ planner:
   optimizer: random_shooting
   samples: 1000
   iterations: 1
-  time_limit_s: 10.0  # NB: the 2 s target for 1,000 candidates is not met yet on 2 CPU cores (benchmarks/bench_planning.py)
+  time_limit_s: 10.0  # a cap: 1,000 candidates take 2-4 s eager, under 2 s with model.compile (benchmarks/bench_planning.py)
 model:
   kind: ours
 demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)

@@ -2,8 +2,11 @@
 # The commands that produced the shipped checkpoints (see README.md here for the figures).
 # Usage: bash models/checkpoints/train_defaults.sh QUEUE
 #   QUEUE: transport | push_sweep | all (the full models of Table 1: {skill}_ours_full, _robocraft,
-#   _object), reduced_transport_push | reduced_sweep (the shipped default "ours", {skill}_ours.pt:
-#   16 particles per object, 6 senders per relation). Two queues ran side by side, one thread each.
+#   _object), reduced (the shipped default "ours", {skill}_ours.pt, sized for the planner's 2 s
+#   target: 8 particles per object; sweep and transport 4 senders per relation, width 48; push 6
+#   and 64), reduced_p16_transport_push | reduced_p16_sweep (the previous default,
+#   {skill}_ours_p16.pt: 16 particles, 6 senders, width 64). Two queues ran side by side, one
+#   thread each (OMP_NUM_THREADS=1).
 # Datasets first (not committed):
 #   executive collect --skill S --episodes 300 --workers 2 --seed 0 --out data/S/train
 #   executive collect --skill S --episodes 60 --workers 2 --seed 1 --out data/S/test
@@ -15,9 +18,9 @@ train() {  # skill model budget_s (the full "ours" is shipped as {skill}_ours_fu
     "$EXECUTIVE" train --skill "$1" --model "$2" --data "data/$1/train" --out "models/checkpoints/$1_$name.pt" \
         --particles-per-object 32 --hidden 64 --time-budget-s "$3" --seed 0
 }
-train_reduced() {  # skill budget_s
-    "$EXECUTIVE" train --skill "$1" --model ours --data "data/$1/train" --out "models/checkpoints/$1_ours.pt" \
-        --particles-per-object 16 --max-neighbours 6 --hidden 64 --time-budget-s "$2" --seed 0
+train_reduced() {  # skill budget_s particles senders width name
+    "$EXECUTIVE" train --skill "$1" --model ours --data "data/$1/train" --out "models/checkpoints/$1_$6.pt" \
+        --particles-per-object "$3" --max-neighbours "$4" --hidden "$5" --time-budget-s "$2" --seed 0
 }
 queue=${1:-all}
 if [[ $queue == transport || $queue == all ]]; then
@@ -26,10 +29,15 @@ fi
 if [[ $queue == push_sweep || $queue == all ]]; then
     for skill in push sweep; do for model in ours robocraft object; do train "$skill" "$model" 600; done; done
 fi
-if [[ $queue == reduced_transport_push ]]; then
-    train_reduced transport 900
-    train_reduced push 600
+if [[ $queue == reduced ]]; then  # ran as two queues: transport | push, then sweep
+    train_reduced transport 900 8 4 48 ours
+    train_reduced push 600 8 6 64 ours
+    train_reduced sweep 600 8 4 48 ours
 fi
-if [[ $queue == reduced_sweep ]]; then
-    train_reduced sweep 600
+if [[ $queue == reduced_p16_transport_push ]]; then
+    train_reduced transport 900 16 6 64 ours_p16
+    train_reduced push 600 16 6 64 ours_p16
+fi
+if [[ $queue == reduced_p16_sweep ]]; then
+    train_reduced sweep 600 16 6 64 ours_p16
 fi
