@@ -10,7 +10,8 @@ machine is shared and noisy:
   all candidates share rolled once (``share_prefix``, transport's first 7 of 14), then that
   ``torch.compile``d (``--compile``; the one-time compile is timed apart).
 - seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, eager and (with
-  ``--compile``) compiled.
+  ``--compile``) compiled, after one untimed warm-up plan (the first compiled plan recompiles
+  for its batch shapes).
 - ``--kinds``: several checkpoint kinds in the same run (e.g. ``ours,ours_full``: the shipped
   reduced model against the full one).
 - the simulator's cost per candidate: executing one candidate's skill in the simulated cell
@@ -194,7 +195,16 @@ def main() -> int:
                 row["compiled_bf16_candidates_per_s"] = batched_candidates_per_s(
                     model, problem, args.candidates, bfloat16=True
                 )
-                print(f"{tag} plans, compiled ...", flush=True)
+                print(f"{tag} plans, compiled (after one untimed warm-up plan) ...", flush=True)
+                # NB: the first plan recompiles for its batch shapes (a one-candidate prior, the
+                # last chunk); a long-running executive pays that once, so it is not timed.
+                plan(
+                    model,
+                    problem,
+                    optimiser="cem",
+                    budget=Budget(samples=args.candidates, iterations=5),
+                    seed=1,
+                )
                 row.update(
                     {
                         f"compiled_{key}": value
