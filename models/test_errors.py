@@ -19,6 +19,7 @@ Format::
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 from pathlib import Path
@@ -82,8 +83,18 @@ def test_error_of(checkpoint: str | Path) -> float | None:
 def record_test_errors(
     path: str | Path, mse_mm2_by_checkpoint: dict[str, float], *, data: str, split: str, episodes: int
 ) -> None:
-    """Merges measured test MSEs (checkpoint path -> mm^2) into ``path`` (written atomically)."""
+    """Merges measured test MSEs (checkpoint path -> mm^2) into ``path`` (written atomically,
+    under an exclusive lock, so two evaluations recording at once both land)."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(f".{path.name}.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        _merge(path, mse_mm2_by_checkpoint, data=data, split=split, episodes=episodes)
+
+
+def _merge(
+    path: Path, mse_mm2_by_checkpoint: dict[str, float], *, data: str, split: str, episodes: int
+) -> None:
     read_test_errors(path)  # refuses to overwrite a malformed file
     payload = json.loads(path.read_text()) if path.exists() else {"format": FORMAT, "checkpoints": {}}
     for checkpoint, mse in mse_mm2_by_checkpoint.items():
@@ -95,7 +106,6 @@ def record_test_errors(
             **({"sha256": file_sha256(checkpoint)} if Path(checkpoint).is_file() else {}),
         }
     payload["checkpoints"] = dict(sorted(payload["checkpoints"].items()))
-    path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.name}.tmp")
     temporary.write_text(json.dumps(payload, indent=2) + "\n")
     temporary.replace(path)

@@ -64,3 +64,22 @@ def test_the_shipped_test_errors_belong_to_the_shipped_checkpoints():
     for name, entry in payload["checkpoints"].items():
         assert "sha256" in entry, name
         assert test_error_of(CHECKPOINT_DIR / name) == entry["test_mse_mm2"]
+
+
+def test_evaluations_recording_at_once_all_land(tmp_path):
+    import threading
+
+    path = tmp_path / "test_errors.json"
+    names = [f"skill{i}_ours.pt" for i in range(16)]
+    barrier = threading.Barrier(len(names))
+
+    def record(name):
+        barrier.wait()
+        record_test_errors(path, {name: 1.0}, data="d", split="all", episodes=1)
+
+    threads = [threading.Thread(target=record, args=(name,)) for name in names]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert sorted(read_test_errors(path)) == sorted(names)
