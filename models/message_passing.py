@@ -55,9 +55,9 @@ class MessagePassingNetwork(nn.Module):
 
     def compile_propagation(self) -> None:
         """``torch.compile`` :meth:`propagate` for this instance (dynamic shapes: any batch and
-        edge count). Inference only (planning): about 2x faster after a one-time compile of
-        10-30 s on first use (seconds when inductor's on-disk cache is warm); results agree
-        with the eager path to bf16 rounding."""
+        edge count). Inference only (planning): 1.1-1.7x faster after a one-time compile of
+        5-30 s on first use (less when inductor's on-disk cache is warm; a plan's first new
+        batch shapes recompile once); results agree with the eager path to bf16 rounding."""
         self.propagate = torch.compile(self.propagate, dynamic=True)
 
     def propagate(

@@ -38,14 +38,21 @@ def read_test_errors(path: str | Path) -> dict[str, float]:
     Raises:
         RecordedErrorsError: The file exists but is malformed.
     """
-    path = Path(path)
+    return {name: mse for name, (mse, _) in _read_entries(Path(path)).items()}
+
+
+def _read_entries(path: Path) -> dict[str, tuple[float, str | None]]:
+    """Checkpoint file name -> (test MSE mm^2, SHA-256 or None), validated; see above."""
     if not path.exists():
         return {}
     try:
         payload = json.loads(path.read_text())
         if payload.get("format") != FORMAT:
             raise RecordedErrorsError(f"{path}: format is {payload.get('format')!r}, expected {FORMAT!r}")
-        return {name: float(entry["test_mse_mm2"]) for name, entry in payload["checkpoints"].items()}
+        return {
+            name: (float(entry["test_mse_mm2"]), entry.get("sha256"))
+            for name, entry in payload["checkpoints"].items()
+        }
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as error:
         raise RecordedErrorsError(
             f"{path}: not a test-errors file ({type(error).__name__}: {error})"
@@ -68,16 +75,16 @@ def test_error_of(checkpoint: str | Path) -> float | None:
     """
     checkpoint = Path(checkpoint)
     path = checkpoint.parent / FILE_NAME
-    errors = read_test_errors(path)
-    if checkpoint.name not in errors:
+    entry = _read_entries(path).get(checkpoint.name)
+    if entry is None:
         return None
-    recorded = json.loads(path.read_text())["checkpoints"][checkpoint.name].get("sha256")
+    mse_mm2, recorded = entry
     if recorded is not None and recorded != file_sha256(checkpoint):
         raise RecordedErrorsError(
             f"{path}: {checkpoint.name} changed since its test error was recorded; re-run "
             f"executive eval-dynamics ... {checkpoint} --record {path}"
         )
-    return errors[checkpoint.name]
+    return mse_mm2
 
 
 def record_test_errors(

@@ -405,8 +405,8 @@ class ModelConfig(StrictModel):
 
     kind: Literal["ours", "robocraft", "object"] = "ours"
     checkpoints: dict[Literal["sweep", "push", "transport"], str] = {}  # skill -> checkpoint path
-    # torch.compile each model's message passing: plans about 2x faster after a one-time
-    # compile per model on its first plan (10-30 s; seconds with a warm inductor cache).
+    # torch.compile each model's message passing: plans 1.1-1.7x faster after a one-time
+    # compile per model on its first plans (5-30 s; less with a warm inductor cache).
     compile: bool = False
 
 
