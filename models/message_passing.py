@@ -16,6 +16,12 @@ import torch
 from torch import nn
 
 
+def _mlp_tail(tail: nn.Sequential, pre: torch.Tensor) -> torch.Tensor:
+    """``tail(pre)`` for the [ReLU, Linear, ReLU, Linear] after an MLP's first layer, with the
+    ReLUs in place (``pre`` is overwritten; no copy of an edge-sized tensor per ReLU)."""
+    return tail[3](torch.relu_(tail[1](torch.relu_(pre))))
+
+
 def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
     """Three-layer MLP with ReLU."""
     return nn.Sequential(
@@ -84,7 +90,7 @@ class MessagePassingNetwork(nn.Module):
             Shape (V, outputs).
         """
         node_latent = self.node_encoder(nodes)
-        edge_latent = self.edge_encoder(edges)
+        edge_latent = _mlp_tail(self.edge_encoder[1:], self.edge_encoder[0](edges))
         if self.group_updates is not None and groups is not None:
             member = groups >= 0
             member_index = member.nonzero(as_tuple=True)[0]
@@ -94,14 +100,16 @@ class MessagePassingNetwork(nn.Module):
         for step, (edge_update, node_update) in enumerate(zip(self.edge_updates, self.node_updates)):
             # NB: the first layer on [edge, receiver, sender] is split into its three blocks so
             # the node blocks are applied once per node, not once per edge (same result).
+            # The bias rides on the per-node receiver term; the per-edge sums are in place.
             first, rest = edge_update[0], edge_update[1:]
             hidden = node_latent.shape[-1]
             weight = first.weight
-            from_receiver = node_latent @ weight[:, hidden : 2 * hidden].T
-            from_sender = node_latent @ weight[:, 2 * hidden :].T
-            pre = edge_latent @ weight[:, :hidden].T
-            pre = pre + first.bias.to(pre.dtype) + from_receiver[receivers] + from_sender[senders]
-            edge_latent = edge_latent + rest(pre)
+            from_receiver = nn.functional.linear(node_latent, weight[:, hidden : 2 * hidden], first.bias)
+            from_sender = nn.functional.linear(node_latent, weight[:, 2 * hidden :])
+            pre = nn.functional.linear(edge_latent, weight[:, :hidden])
+            pre += from_receiver.index_select(0, receivers)
+            pre += from_sender.index_select(0, senders)
+            edge_latent = edge_latent + _mlp_tail(rest, pre)
             incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
             node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
             if self.group_updates is not None and groups is not None:
