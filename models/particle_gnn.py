@@ -8,7 +8,9 @@ relation's radius) and the relation type. Encoders, ``propagation_steps`` rounds
 passing (edge MLP on [edge, receiver, sender], node MLP on [node, sum of incoming edges],
 both residual), and a decoder of per-particle motion. Each object then moves by the
 least-squares rigid fit of its particles' predicted motion (``rigid_mode="kabsch"``) or
-their mean translation (``"mean"``).
+their mean translation (``"mean"``). All static particles of a graph share one node (they
+carry identical latents; see :meth:`ParticleGNN.forward`), which is exact and saves about a
+third of the nodes of a shelf cell.
 
 ``variant="ours"`` uses dynamic-static edges and an auxiliary loss on the predicted gripper
 particles against where they really got to (a per-particle head on real gripper nodes, so
@@ -117,78 +119,64 @@ class ParticleGNN(MessagePassingNetwork):
         self.config = config
         self.normalisation = normalisation
 
-    def forward(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, batch: TransitionBatch, *, shared_static: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicts one transition.
 
         Args:
             batch: B transitions with M objects of P particles, F fixtures, G gripper particles.
+            shared_static: Give each graph's static particles one shared node (exact, see
+                below); False keeps one node per static particle (the reference it is
+                tested against).
 
         Returns:
             (objects, gripper): predicted next positions, shapes (B, M, P, 3) and (B, G, 3);
             each object moved rigidly.
+
+        NB: every valid static particle has the same features (kind, zero offset, gravity)
+        and never receives a message, so all of them carry the same latent at every round;
+        only their edges differ (relative positions). One node per graph stands in for all
+        of them as the sender of every dynamic-static edge, which is exactly the same
+        computation with 40 fewer nodes per graph on a shelf cell (about a third of them).
         """
         config, scale = self.config, self.normalisation
         b, m, p, _ = batch.object_particles.shape
         f, g = batch.fixture_particles.shape[1], batch.gripper_particles.shape[1]
+        d, s = m * p, f * p
         dtype, device = batch.object_particles.dtype, batch.object_particles.device
 
-        positions = torch.cat(
-            [
-                batch.object_particles.reshape(b, m * p, 3),
-                batch.fixture_particles.reshape(b, f * p, 3),
-                batch.gripper_particles,
-            ],
-            dim=1,
-        )
-        nodes = positions.shape[1]
-        kind = torch.cat(
-            [torch.full((m * p,), DYNAMIC), torch.full((f * p,), STATIC), torch.full((g,), GRIPPER)]
-        ).to(device)
-        object_index = torch.cat(
-            [
-                torch.arange(m).repeat_interleave(p),
-                m + torch.arange(f).repeat_interleave(p),
-                torch.full((g,), -1),
-            ]
-        ).to(device)
-        valid = torch.cat(
-            [
-                batch.object_valid.repeat_interleave(p, dim=1),
-                (batch.fixture_particles.abs().sum(-1) > 0).reshape(b, f * p),
-                torch.ones(b, g, dtype=torch.bool, device=device),
-            ],
-            dim=1,
-        )
-
-        features = torch.zeros(b, nodes, NODE_FEATURES, dtype=dtype, device=device)
-        features[:, :, :3] = nn.functional.one_hot(kind, 3).to(dtype)
-        features[:, : m * p, 3:6] = batch.object_offsets.reshape(b, m * p, 3) / scale.offset_std_m
-        features[:, m * p + f * p :, 6:9] = batch.gripper_motion / scale.gripper_motion_std_m
-        features[:, : m * p, 9] = batch.object_is_item.repeat_interleave(p, dim=1).to(dtype)
-        features[:, :, 10] = -1.0  # gravity, along world -z
-        features = features * valid.unsqueeze(-1)
+        dynamic_m = batch.object_particles.reshape(b, d, 3)
+        static_m = batch.fixture_particles.reshape(b, s, 3)
+        positions = torch.cat([dynamic_m, static_m, batch.gripper_particles], dim=1)
+        object_index = torch.arange(m, device=device).repeat_interleave(p)
+        dynamic_valid = batch.object_valid.repeat_interleave(p, dim=1)
+        static_valid = (batch.fixture_particles.abs().sum(-1) > 0).reshape(b, s)
 
         edges = build_edges_blocked(
-            batch.object_particles.reshape(b, m * p, 3),
-            object_index[: m * p],
-            valid[:, : m * p],
-            batch.fixture_particles.reshape(b, f * p, 3),
-            valid[:, m * p : m * p + f * p],
+            dynamic_m,
+            object_index,
+            dynamic_valid,
+            static_m,
+            static_valid,
             batch.gripper_particles,
             object_radius_m=config.object_radius_m,
             gripper_radius_m=config.gripper_radius_m,
             max_neighbours=config.max_neighbours,
             dynamic_static=config.variant == "ours",
         )
-        receivers = edges.batch * nodes + edges.receivers
-        senders = edges.batch * nodes + edges.senders
+        # Edge features from the particles' real positions (node order: dynamic, static, gripper).
+        nodes = d + s + g
         flat_positions = positions.reshape(b * nodes, 3)
         radius = (
             torch.where(edges.relation >= 3, config.gripper_radius_m, config.object_radius_m)
             .to(dtype)
             .unsqueeze(-1)
         )
-        relative = (flat_positions[receivers] - flat_positions[senders]) / radius
+        relative = (
+            flat_positions[edges.batch * nodes + edges.receivers]
+            - flat_positions[edges.batch * nodes + edges.senders]
+        ) / radius
         edge_features = torch.cat(
             [
                 relative,
@@ -198,19 +186,56 @@ class ParticleGNN(MessagePassingNetwork):
             dim=-1,
         )
 
+        # The graph's nodes: dynamic (d), static (1 shared, or s), gripper (g).
+        statics = 1 if shared_static else s
+        graph_nodes = d + statics + g
+        if shared_static:
+            static_any = static_valid.any(dim=1, keepdim=True)  # (B, 1)
+            static_object = torch.full((1,), m, device=device)
+        else:
+            static_any = static_valid
+            static_object = m + torch.arange(f, device=device).repeat_interleave(p)
+
+        def compact(index: torch.Tensor) -> torch.Tensor:
+            """Node index within a graph of (dynamic, static, gripper) -> the graph's node."""
+            if not shared_static:
+                return index
+            return torch.where(index < d, index, torch.where(index < d + s, d, index - s + 1))
+
+        receivers = edges.batch * graph_nodes + compact(edges.receivers)
+        senders = edges.batch * graph_nodes + compact(edges.senders)
+        kind = torch.cat(
+            [
+                torch.full((d,), DYNAMIC, device=device),
+                torch.full((statics,), STATIC, device=device),
+                torch.full((g,), GRIPPER, device=device),
+            ]
+        )
+        valid = torch.cat(
+            [dynamic_valid, static_any, torch.ones(b, g, dtype=torch.bool, device=device)], dim=1
+        )
+        features = torch.zeros(b, graph_nodes, NODE_FEATURES, dtype=dtype, device=device)
+        features[:, :, :3] = nn.functional.one_hot(kind, 3).to(dtype)
+        features[:, :d, 3:6] = batch.object_offsets.reshape(b, d, 3) / scale.offset_std_m
+        features[:, d + statics :, 6:9] = batch.gripper_motion / scale.gripper_motion_std_m
+        features[:, :d, 9] = batch.object_is_item.repeat_interleave(p, dim=1).to(dtype)
+        features[:, :, 10] = -1.0  # gravity, along world -z
+        features = features * valid.unsqueeze(-1)
+
         # Group of each node: its (graph, dynamic object) pair; fixtures and gripper: none.
+        node_object = torch.cat([object_index, static_object, torch.full((g,), -1, device=device)])
         groups = torch.where(
             (kind == DYNAMIC)[None] & valid,
-            torch.arange(b, device=device)[:, None] * m + object_index.clamp_min(0)[None],
-            torch.full((b, nodes), -1, device=device),
+            torch.arange(b, device=device)[:, None] * m + node_object.clamp_min(0)[None],
+            torch.full((b, graph_nodes), -1, device=device),
         ).reshape(-1)
         decoded = self.propagate(
-            features.reshape(b * nodes, NODE_FEATURES), edge_features, receivers, senders, groups, b * m
+            features.reshape(b * graph_nodes, NODE_FEATURES), edge_features, receivers, senders, groups, b * m
         )
-        motion = decoded.reshape(b, nodes, 3).to(dtype) * scale.motion_std_m
+        motion = decoded.reshape(b, graph_nodes, 3).to(dtype) * scale.motion_std_m
 
-        predicted = positions + motion
-        objects = predicted[:, : m * p].reshape(b, m, p, 3)
+        objects = (dynamic_m + motion[:, :d]).reshape(b, m, p, 3)
+        gripper = batch.gripper_particles + motion[:, d + statics :]
         # Rigid fits of real objects only: an all-zero padding object would make the SVD's
         # gradient NaN, and NaN times a zero mask is still NaN.
         valid_objects = batch.object_valid
@@ -220,7 +245,6 @@ class ParticleGNN(MessagePassingNetwork):
             )
         objects = batch.object_particles.clone()
         objects[valid_objects] = rigid
-        gripper = predicted[:, m * p + f * p :]
         return objects, gripper
 
     def loss(self, batch: TransitionBatch) -> tuple[torch.Tensor, dict[str, float]]:
