@@ -7,13 +7,14 @@ per problem on stderr, never a traceback).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from executive.config.loading import ConfigError, LoadedCell, load_cell
+from executive.config.loading import CHECKPOINT_DIR, ConfigError, LoadedCell, load_cell
 
 EXIT_SUCCESS, EXIT_TASK_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -63,7 +64,8 @@ def summarise(cell: LoadedCell) -> str:
         f"  success     tilt <= {config.success.max_tilt_deg:g} deg, in shelf within {config.success.in_shelf_margin_m:g} m",
         f"  planner     {config.planner.optimizer}, {config.planner.samples} samples, prior {config.planner.prior}, "
         f"trust margin {config.planner.trust_margin}, model {config.model.kind}"
-        f"{' (compiled)' if config.model.compile else ''}",
+        f"{' (compiled)' if config.model.compile else ''}"
+        f"{f', second opinion {config.model.second_opinion}' if config.model.second_opinion else ''}",
         f"  perception  {config.perception.source}; seed {config.seed}",
     ]
     return "\n".join(lines)
@@ -473,10 +475,16 @@ def command_bench_control(args: argparse.Namespace) -> int:
     cells = []
     for path in args.cells:
         try:
-            cells.append(load_cell(path))
+            cell = load_cell(path)
         except ConfigError as error:
             _print_problems(error)
             return EXIT_BAD_INPUT
+        if args.second_opinion != "cell":
+            model = cell.config.model.model_copy(
+                update={"second_opinion": None if args.second_opinion == "none" else args.second_opinion}
+            )
+            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
+        cells.append(cell)
     results = []
     try:
         for method in methods:
@@ -505,7 +513,7 @@ def command_bench_control(args: argparse.Namespace) -> int:
     return EXIT_SUCCESS
 
 
-DEFAULT_CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
+DEFAULT_CHECKPOINT_DIR = CHECKPOINT_DIR
 
 
 def command_train(args: argparse.Namespace) -> int:
@@ -518,6 +526,7 @@ def command_train(args: argparse.Namespace) -> int:
             ("hidden", args.hidden),
             ("particles_per_object", args.particles_per_object),
             ("max_neighbours", args.max_neighbours),
+            ("propagation_steps", args.propagation_steps),
         )
         if value
     }
@@ -739,6 +748,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="cell",
         help="the planner's search prior: the cell's planner.prior (default), or override it",
     )
+    control.add_argument(
+        "--second-opinion",
+        default="cell",
+        metavar="KIND",
+        help="the cell's model.second_opinion (default 'cell'), 'none', or a checkpoint kind (ours_p16)",
+    )
     control.add_argument("--json", type=Path)
     control.set_defaults(handler=command_bench_control)
 
@@ -774,6 +789,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument(
         "--max-neighbours", type=_positive_int, help="senders kept per receiver and relation (default 12)"
+    )
+    train.add_argument(
+        "--propagation-steps", type=_positive_int, help="rounds of message passing (default 3)"
     )
     train.add_argument(
         "--mode",
