@@ -47,7 +47,7 @@ def _problem(cell, demonstration, models, sim):
 
 def simulate(seeds: list[int], count: int, out: str) -> None:
     cell = load_cell(CELL)
-    demonstration, models = load_planner_parts(cell)
+    demonstration, models, _ = load_planner_parts(cell)
     rows = []
     with SimCell(cell, seeds[0]) as sim:
         for seed in seeds:
@@ -77,7 +77,7 @@ def simulate(seeds: list[int], count: int, out: str) -> None:
 
 def score(path: str, checkpoints: list[str]) -> None:
     cell = load_cell(CELL)
-    demonstration, models = load_planner_parts(cell)
+    demonstration, models, _ = load_planner_parts(cell)
     with open(path) as handle:
         rows = json.load(handle)
     with SimCell(cell, rows[0]["seed"]) as sim:

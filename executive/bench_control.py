@@ -136,13 +136,14 @@ def run_control(
         chain = skills_override or tuple(step.skill for step in cell.config.skills)
         demonstration = demonstration_for(chain)
         # The goal particles need a model's particle count: the ours models serve every method.
-        models_by_kind: dict[str, dict] = {"ours": load_planner_parts(cell, kind="ours")[1]}
+        # (models, second opinions) by kind; a cell's model.second_opinion serves its own kind.
+        models_by_kind: dict[str, tuple[dict, dict]] = {"ours": load_planner_parts(cell, kind="ours")[1:]}
         sim = SimCell(cell, seeds_per_cell[cell.config.cell_id][0])
         try:
             for method in methods:
                 kind = "ours" if method == "oracle" else method
                 if method != "heuristic" and kind not in models_by_kind:
-                    models_by_kind[kind] = load_planner_parts(cell, kind=kind)[1]
+                    models_by_kind[kind] = load_planner_parts(cell, kind=kind)[1:]
                 for seed in seeds_per_cell[cell.config.cell_id]:
                     sim.reset(seed)
 
@@ -152,7 +153,7 @@ def run_control(
                     skills = cell_skills(SimRobot(sim))
                     start = sim.state()
                     planner = SkillPlanner(
-                        cell, skills, demonstration, models_by_kind.get(kind, models_by_kind["ours"])
+                        cell, skills, demonstration, *models_by_kind.get(kind, models_by_kind["ours"])
                     )
                     final_goal = planner.problem(chain[-1], start)
                     trial = TrialResult(cell.config.cell_id, method, seed, False, False, 0.0, 0.0, 0.0)

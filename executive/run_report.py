@@ -6,7 +6,8 @@ Keys (all always present): ``success`` (bool, from the success check only), ``se
 until goals exist); ``steps``: per skill step ``skill``, ``params``, ``status``,
 ``attempts``, ``fallbacks`` (what ran), ``plan_time_s``, ``predicted_error_mm``,
 ``achieved_error_mm`` (null where not applicable), ``parameter_source`` (``planner``,
-``planner (kept the heuristic prior)``, ``heuristic``; null if not run); ``operator_request`` (null, or why the run
+``planner (kept the heuristic prior)``, ``planner (kept the heuristic prior, vetoed by the second
+opinion)``, ``heuristic``; null if not run); ``operator_request`` (null, or why the run
 stopped for a person); ``interrupted`` (null, or the ``node``, ``step`` and ``tick`` a stop
 request preempted). ``--trials`` wraps reports as ``{"trials": [...], "success_rate": x}``.
 """

@@ -31,12 +31,16 @@ def check_supported(cell: LoadedCell) -> None:
 def load_planner_parts(cell: LoadedCell, kind: str | None = None):
     """The demonstration and the per-skill dynamics models a planned run needs.
 
+    Returns:
+        (demonstration, models, second_opinions): the models by skill, and by skill the
+        second-opinion models of the cell's ``model.second_opinion`` (empty without one, or
+        when ``kind`` is not the cell's own model kind: the committee belongs to that model).
+
     Raises:
         UnsupportedCellError: No demonstration is configured, or a checkpoint is missing.
     """
     from executive.demonstrations import DemonstrationError, load_demonstration
     from executive.skill_planning import default_checkpoint
-    from models.training import TrainingError, load_model
 
     config = cell.config
     if config.demonstration is None:
@@ -48,20 +52,31 @@ def load_planner_parts(cell: LoadedCell, kind: str | None = None):
     except DemonstrationError as error:
         raise UnsupportedCellError(str(error).splitlines()[0]) from None
     kind = kind or config.model.kind
-    models = {}
+    own_kind = kind == config.model.kind
+    models, second_opinions = {}, {}
     for step in config.skills:
         path = (
             cell.resolve(config.model.checkpoints[step.skill])
-            if step.skill in config.model.checkpoints and kind == config.model.kind
+            if step.skill in config.model.checkpoints and own_kind
             else default_checkpoint(step.skill, kind)
         )
-        try:
-            models[step.skill] = load_model(path)
-        except TrainingError as error:
-            raise UnsupportedCellError(f"model: {error}") from None
-        if config.model.compile:
-            models[step.skill].compile_propagation()
-    return demonstration, models
+        models[step.skill] = _load(path, config.model.compile)
+        if config.model.second_opinion is not None and own_kind:
+            path = default_checkpoint(step.skill, config.model.second_opinion)
+            second_opinions[step.skill] = _load(path, compile_propagation=False)  # 2 candidates a plan
+    return demonstration, models, second_opinions
+
+
+def _load(path, compile_propagation: bool):
+    from models.training import TrainingError, load_model
+
+    try:
+        model = load_model(path)
+    except TrainingError as error:
+        raise UnsupportedCellError(f"model: {error}") from None
+    if compile_propagation:
+        model.compile_propagation()
+    return model
 
 
 def fill_goal_errors(report: dict[str, Any], planner, parts, scene) -> None:

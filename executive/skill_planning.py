@@ -3,20 +3,24 @@
 :class:`SkillPlanner` holds the loaded dynamics model of each skill (the shipped defaults
 or named checkpoints) and the demonstration; :meth:`SkillPlanner.problem` maps the
 demonstration's keyframe onto the current scene (:func:`skills.goals.goals_for`) and
-:meth:`SkillPlanner.plan` runs the cell's configured optimiser and budget.
+:meth:`SkillPlanner.plan` runs the cell's configured optimiser and budget. With second-opinion
+models (the cell's ``model.second_opinion``), a planned candidate replaces the heuristic only
+if both models predict it is better by more than their own test errors
+(:meth:`SkillPlanner.second_opinion`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
-from executive.config.loading import LoadedCell
+from executive.config.loading import CHECKPOINT_DIR, LoadedCell
 from executive.skill_runner import PRIMITIVES, CellSkills
 from models.optimisers import Budget, Prior
-from models.planner import Plan, PlanningProblem, goal_error_mm, plan
+from models.planner import Plan, PlanningProblem, SecondOpinion, goal_error_mm, plan
 from models.planning_scene import GoalParticles, goal_particles, planning_scene
 from models.training import load_model
 from skills.context import SkillContext
@@ -25,12 +29,23 @@ from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
 from skills.scene import SceneState
 
-CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
-
 
 def default_checkpoint(skill: str, kind: str) -> Path:
     """The shipped checkpoint of ``kind`` (ours, robocraft, object) for ``skill``."""
     return CHECKPOINT_DIR / f"{skill}_{kind}.pt"
+
+
+def particles_per_object(model: torch.nn.Module) -> int:
+    """The particles per object a model was trained with (32, all recorded, if unset)."""
+    return getattr(model.config, "particles_per_object", None) or 32
+
+
+def trust_margin_m2(model: torch.nn.Module, trust_margin: str) -> float:
+    """A model's trust margin in cost units (m^2): its measured test MSE with
+    ``trust_margin="test_error"`` (0 if never measured), else 0."""
+    if trust_margin == "test_error" and getattr(model, "test_mse_mm2", None) is not None:
+        return float(model.test_mse_mm2) * 1e-6
+    return 0.0
 
 
 def heuristic_prior(
@@ -50,9 +65,7 @@ def heuristic_prior(
     """
     physical = heuristic_parameters(skill, context, space)
     vector = torch.tensor([physical[name] for name in space.names], dtype=torch.float64)
-    margin = 0.0
-    if trust_margin == "test_error" and getattr(model, "test_mse_mm2", None) is not None:
-        margin = float(model.test_mse_mm2) * 1e-6
+    margin = trust_margin_m2(model, trust_margin) if model is not None else 0.0
     return Prior(centre=space.to_normalised(vector), fraction=fraction, spread=spread, margin=margin)
 
 
@@ -73,6 +86,8 @@ class SkillPlanner:
         skills: The cell's skills (parameter spaces, contexts).
         demonstration: The keyframes.
         models: Per skill, a loaded dynamics model.
+        second_opinions: Per skill, a second model that must confirm a plan's gain over the
+            heuristic (none by default).
     """
 
     def __init__(
@@ -81,8 +96,10 @@ class SkillPlanner:
         skills: CellSkills,
         demonstration: Demonstration,
         models: dict[str, torch.nn.Module],
+        second_opinions: dict[str, torch.nn.Module] | None = None,
     ):
         self.cell, self.skills, self.demonstration, self.models = cell, skills, demonstration, models
+        self.second_opinions = second_opinions or {}
 
     @classmethod
     def with_checkpoints(
@@ -94,8 +111,7 @@ class SkillPlanner:
 
     def problem(self, skill: str, scene: SceneState) -> ProblemParts:
         """The planning problem of ``skill`` from ``scene``."""
-        model = self.models[skill]
-        particles = getattr(model.config, "particles_per_object", None) or 32
+        particles = particles_per_object(self.models[skill])
         goal = goals_for(self.demonstration, skill, scene)
         planning = planning_scene(scene, particles)
         particles_goal = goal_particles(planning, goal, item_inside=skill == "transport")
@@ -139,6 +155,23 @@ class SkillPlanner:
             trust_margin=config.trust_margin,
         )
 
+    def second_opinion(self, parts: ProblemParts, scene: SceneState, settings=None) -> SecondOpinion | None:
+        """The second model's view of ``parts`` (same skill, goal and parameter space, the
+        scene sampled with that model's particle count), or None if the skill has none.
+
+        ``settings``: anything with the planner section's ``trust_margin`` (default: the
+        cell's ``planner``), which sets the second model's margin as it sets the first's.
+        """
+        skill = parts.problem.primitive.name
+        model = self.second_opinions.get(skill)
+        if model is None:
+            return None
+        planning = planning_scene(scene, particles_per_object(model))
+        goal = goal_particles(planning, parts.goal, item_inside=skill == "transport")
+        problem = dataclasses.replace(parts.problem, scene=planning, goal=goal)
+        config = settings or self.cell.config.planner
+        return SecondOpinion(model=model, problem=problem, margin=trust_margin_m2(model, config.trust_margin))
+
     def plan(
         self, skill: str, scene: SceneState, *, scale: float = 1.0, seed: int = 0, prior: str | None = None
     ) -> tuple[Plan, ProblemParts]:
@@ -152,6 +185,7 @@ class SkillPlanner:
             budget=budget,
             seed=seed,
             prior=self.prior(parts, prior),
+            second_opinion=self.second_opinion(parts, scene),
         )
         return result, parts
 

@@ -17,6 +17,11 @@ poses (:attr:`skills.primitive.Primitive.free_motion_poses`). NB: the dynamics m
 trained on motions the arm really made; a gripper sent down onto the item stops at contact
 in reality, while the model, which places the gripper where it was commanded, predicts the
 item moves regardless. The collision term rules those candidates out geometrically.
+
+With a prior (the heuristic), the best candidate replaces it only if the model predicts a
+gain larger than its trust margin; with a :class:`SecondOpinion`, a second, independently
+trained model must predict a gain larger than its own margin too (a two-model committee:
+where two models disagree on which candidate is better, neither prediction is trusted).
 """
 
 from __future__ import annotations
@@ -55,6 +60,21 @@ class PlanningProblem:
 
 
 @dataclass(frozen=True)
+class SecondOpinion:
+    """A second dynamics model that must confirm a plan's predicted gain over the prior.
+
+    Attributes:
+        model: The model (any particle count: it has its own problem).
+        problem: The same skill, scene, goal and parameter space, sampled for ``model``.
+        margin: Its trust margin, cost units (m^2): its own measured test MSE.
+    """
+
+    model: torch.nn.Module
+    problem: PlanningProblem
+    margin: float
+
+
+@dataclass(frozen=True)
 class Plan:
     """The result of one plan.
 
@@ -71,6 +91,10 @@ class Plan:
             the prior's trust margin.
         prior_cost: The prior centre's cost (None without a prior).
         history: Best cost after each batch.
+        second_opinion_gain: The second opinion's predicted gain of the search's best over
+            the prior (cost units; None if it was not asked: no second opinion, or the
+            model itself kept the prior).
+        vetoed: The second opinion's gain fell short of its margin, so the prior was kept.
     """
 
     parameters: dict[str, float]
@@ -83,6 +107,8 @@ class Plan:
     history: tuple[float, ...]
     kept_prior: bool = False
     prior_cost: float | None = None
+    second_opinion_gain: float | None = None
+    vetoed: bool = False
 
 
 def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
@@ -181,13 +207,16 @@ def plan(
     budget: Budget,
     seed: int = 0,
     prior: Prior | None = None,
+    second_opinion: SecondOpinion | None = None,
 ) -> Plan:
     """Searches the skill's parameters whose predicted outcome best matches the goal.
 
     ``prior``: where the search looks first (:class:`models.optimisers.Prior`, normalised).
     Its centre is kept unless the best candidate is predicted to cost less by more than the
     prior's ``margin``: a model whose predictions are off by more than the gain it predicts
-    cannot tell which of the two is better (``Plan.kept_prior``).
+    cannot tell which of the two is better (``Plan.kept_prior``). ``second_opinion`` (with a
+    prior only): the best candidate must also beat the prior by the second model's margin
+    in that model's prediction, or the prior is kept (``Plan.vetoed``).
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
@@ -205,6 +234,14 @@ def plan(
             prior_cost = float(candidate_costs(model, problem, prior.centre[None].to(torch.float64))[0])
         if cost > prior_cost - prior.margin:
             chosen, cost, kept_prior = prior.centre, prior_cost, True
+    second_opinion_gain, vetoed = None, False
+    if prior is not None and not kept_prior and second_opinion is not None:
+        pair = torch.stack([chosen, prior.centre]).to(torch.float64)
+        with torch.no_grad():
+            costs = candidate_costs(second_opinion.model, second_opinion.problem, pair)
+        second_opinion_gain = float(costs[1] - costs[0])
+        if second_opinion_gain < second_opinion.margin:
+            chosen, cost, kept_prior, vetoed = prior.centre, prior_cost, True, True
     physical = problem.space.to_physical(chosen.to(torch.float64))
     parameters = {name: float(value) for name, value in zip(problem.space.names, physical)}
     predicted = predict(model, problem, parameters)
@@ -219,4 +256,6 @@ def plan(
         history=result.history,
         kept_prior=kept_prior,
         prior_cost=prior_cost,
+        second_opinion_gain=second_opinion_gain,
+        vetoed=vetoed,
     )

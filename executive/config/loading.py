@@ -23,6 +23,8 @@ from executive.config.catalog import Catalog, CatalogObject
 from executive.config.schema import CellConfig, ObjectChoice, SkillFallback
 
 CATALOG_RELATIVE_PATH = Path("catalog") / "objects.yaml"
+# The shipped dynamics checkpoints, {skill}_{kind}.pt (see models/checkpoints/README.md).
+CHECKPOINT_DIR = Path(__file__).resolve().parents[2] / "models" / "checkpoints"
 
 
 class ConfigError(Exception):
@@ -238,6 +240,14 @@ def _path_problems(loaded: LoadedCell) -> list[str]:
     for skill, checkpoint in config.model.checkpoints.items():
         if not loaded.resolve(checkpoint).is_file():
             problems.append(f"model.checkpoints.{skill}: file not found ({checkpoint})")
+    kind = config.model.second_opinion
+    if kind is not None:
+        missing = [s.skill for s in config.skills if not (CHECKPOINT_DIR / f"{s.skill}_{kind}.pt").is_file()]
+        if missing:
+            problems.append(
+                f"model.second_opinion: no {', '.join(missing)} checkpoint of kind {kind!r} "
+                f"(models/checkpoints/{{skill}}_{kind}.pt)"
+            )
     return problems
 
 

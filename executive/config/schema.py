@@ -408,6 +408,12 @@ class ModelConfig(StrictModel):
     # torch.compile each model's message passing: plans 1.1-1.7x faster after a one-time
     # compile per model on its first plans (5-30 s; less with a warm inductor cache).
     compile: bool = False
+    # A second model per skill that must confirm a planned gain over the heuristic prior:
+    # the checkpoint kind of models/checkpoints/{skill}_{kind}.pt (e.g. ``ours_p16``), or
+    # null for none. A candidate replaces the prior only if both models predict it is better
+    # by more than their own test errors (planner.trust_margin). Costs one 2-candidate
+    # rollout of the second model per plan.
+    second_opinion: Annotated[str, Field(pattern=r"^[a-z0-9_]+$")] | None = None
 
 
 class IntRange(StrictModel):

@@ -78,7 +78,10 @@ class PlannedParameters:
         evaluated: Candidates evaluated; None for heuristics.
         optimizer: Which optimiser ran; None for heuristics.
         kept_prior: The planner kept its prior (the heuristic): no candidate was predicted
-            to beat it by the model's trust margin; None for heuristics.
+            to beat it by the model's trust margin (or the second opinion did not confirm
+            the gain); None for heuristics.
+        vetoed: The prior was kept because the second-opinion model did not confirm the
+            planned gain; None for heuristics.
         problem: The planner's problem (for the achieved error); opaque to the tree.
     """
 
@@ -91,6 +94,7 @@ class PlannedParameters:
     evaluated: int | None = None
     optimizer: str | None = None
     kept_prior: bool | None = None
+    vetoed: bool | None = None
     problem: Any = field(default=None, compare=False, repr=False)
 
     def summary(self) -> str:
@@ -98,11 +102,11 @@ class PlannedParameters:
         values = ", ".join(f"{name}={value:.4g}" for name, value in self.parameters.items())
         if self.source == "heuristic":
             return f"heuristic {values}"
-        kept = (
-            " (kept the heuristic prior: no predicted gain beyond the model's error)"
-            if self.kept_prior
-            else ""
-        )
+        kept = ""
+        if self.vetoed:
+            kept = " (kept the heuristic prior: the second-opinion model did not confirm the gain)"
+        elif self.kept_prior:
+            kept = " (kept the heuristic prior: no predicted gain beyond the model's error)"
         return (
             f"cost {self.cost:.5f}, predicted {self.predicted_error_mm:.1f} mm, "
             f"{self.evaluated} candidates in {self.plan_time_s:.1f} s{kept}: {values}"
@@ -175,7 +179,8 @@ class StepRecord:
         predicted_error_mm: Its predicted goal error, mm.
         achieved_error_mm: Its achieved goal error, mm.
         parameter_source: Where that attempt's parameters came from: ``planner``,
-            ``planner (kept the heuristic prior)`` or ``heuristic``.
+            ``planner (kept the heuristic prior)``, ``planner (kept the heuristic prior,
+            vetoed by the second opinion)`` or ``heuristic``.
         reason: Why the last attempt failed.
         checks: The last verification's measurements.
         robot_time_s: Robot time of the last execution, s.

@@ -153,6 +153,7 @@ class CellServices:
             budget=budget,
             seed=seed,
             prior=prior,
+            second_opinion=self.planner.second_opinion(parts, scene, settings=request.budget),
         )
         return PlannedParameters(
             skill=request.skill,
@@ -164,6 +165,7 @@ class CellServices:
             evaluated=int(result.evaluated),
             optimizer=result.optimiser,
             kept_prior=result.kept_prior if prior is not None else None,
+            vetoed=result.vetoed if prior is not None else None,
             problem=parts,
         )
 

@@ -168,7 +168,8 @@ class PlanSkill(CellLeaf):
                 else round(planned.predicted_error_mm, 2),
                 parameter_source=planned.source
                 if not planned.kept_prior
-                else "planner (kept the heuristic prior)",
+                else "planner (kept the heuristic prior"
+                + (", vetoed by the second opinion)" if planned.vetoed else ")"),
             )
         self.feedback_message = planned.summary()
         return Status.SUCCESS

@@ -12,6 +12,7 @@ the first candidate, and a broken model that scores every candidate alike would 
 
 import numpy as np
 import pytest
+import torch
 
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
@@ -95,3 +96,45 @@ def test_the_trust_margin_keeps_the_heuristic_unless_the_predicted_gain_exceeds_
     centre = parts.problem.space.to_physical(prior.centre)
     assert [strict.parameters[n] for n in parts.problem.space.names] == pytest.approx(centre.tolist())
     assert free.cost <= free.prior_cost  # the prior was evaluated; the best is no worse
+
+
+def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
+    """The second model sees the same problem at its own particle count; a margin it cannot
+    meet vetoes the plan (the prior is kept), one it always meets changes nothing."""
+    import dataclasses
+
+    from executive.skill_planning import default_checkpoint
+    from models.optimisers import Budget
+    from models.planner import candidate_costs, plan
+    from models.training import load_model
+
+    cell = load_cell("cell_configs/shelf_035.yaml")
+    demonstration = demonstration_for(("push", "transport"))
+    models = load_planner_parts(cell)[1]
+    second = load_model(default_checkpoint("push", "ours_p16"))
+    with SimCell(cell, SEEDS[0]) as sim:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        planner = SkillPlanner(cell, skills, demonstration, models, {"push": second})
+        scene = sim.state()
+        parts = planner.problem("push", scene)
+        opinion = planner.second_opinion(parts, scene)
+    assert opinion is not None and opinion.model is second
+    assert opinion.problem.scene.object_particles.shape[1] == 16 != parts.problem.scene.object_particles.shape[1]
+    assert opinion.margin == pytest.approx(second.test_mse_mm2 * 1e-6)
+    prior = dataclasses.replace(planner.prior(parts), margin=0.0)
+    budget = Budget(samples=48, time_limit_s=60.0)
+
+    def planned(margin):
+        return plan(models["push"], parts.problem, optimiser="random_shooting", budget=budget, prior=prior,
+                    second_opinion=dataclasses.replace(opinion, margin=margin))  # fmt: skip
+
+    trusting, vetoing = planned(-1.0), planned(1.0)
+    assert not trusting.kept_prior and not trusting.vetoed  # the model's best beat the heuristic
+    chosen = torch.tensor([[trusting.parameters[n] for n in parts.problem.space.names]], dtype=torch.float64)
+    pair = torch.cat([parts.problem.space.to_normalised(chosen), prior.centre[None]])
+    with torch.no_grad():
+        costs = candidate_costs(second, opinion.problem, pair)
+    assert trusting.second_opinion_gain == pytest.approx(float(costs[1] - costs[0]), rel=1e-4, abs=1e-9)
+    assert vetoing.vetoed and vetoing.kept_prior and vetoing.cost == pytest.approx(vetoing.prior_cost)
+    centre = parts.problem.space.to_physical(prior.centre)
+    assert [vetoing.parameters[n] for n in parts.problem.space.names] == pytest.approx(centre.tolist())

@@ -896,9 +896,34 @@ def test_model_compile_compiles_each_planning_model(cell_dir: Path, base_data: d
     from executive.run_setup import load_planner_parts
 
     path = write_cell(cell_dir, mutated(base_data, (("model", "compile"), True)))
-    _, models = load_planner_parts(load_cell(path))
+    _, models, _ = load_planner_parts(load_cell(path))
     assert set(models) == {"sweep", "push", "transport"}
     for model in models.values():  # torch.compile wraps lazily: nothing is compiled until a plan
         assert hasattr(model.propagate, "_torchdynamo_orig_callable")
-    _, eager = load_planner_parts(load_cell(BASE_CELL))
+    _, eager, _ = load_planner_parts(load_cell(BASE_CELL))
     assert not any(hasattr(model.propagate, "_torchdynamo_orig_callable") for model in eager.values())
+
+
+def test_model_second_opinion_loads_that_kind_for_each_skill(
+    cell_dir: Path, base_data: dict[str, Any]
+) -> None:
+    from executive.run_setup import load_planner_parts
+
+    path = write_cell(cell_dir, mutated(base_data, (("model", "second_opinion"), "ours_p16")))
+    _, models, second = load_planner_parts(load_cell(path))
+    assert set(second) == set(models) == {"sweep", "push", "transport"}
+    for skill, model in second.items():  # the previous default: 16 particles per object
+        assert model.config.particles_per_object == 16 != models[skill].config.particles_per_object
+    assert load_planner_parts(load_cell(BASE_CELL))[2] == {}
+    assert load_planner_parts(load_cell(path), kind="robocraft")[2] == {}  # it belongs to ours
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"),
+    [("ours_p99", "no sweep, push, transport checkpoint of kind 'ours_p99'"), ("../ours", "should match pattern")],
+)
+def test_an_unknown_second_opinion_kind_is_one_line_naming_it(
+    cell_dir: Path, base_data: dict[str, Any], kind: str, message: str
+) -> None:
+    problems = load_problems(write_cell(cell_dir, mutated(base_data, (("model", "second_opinion"), kind))))
+    assert path_of(problems[0]) == "model.second_opinion" and message in problems[0], problems
