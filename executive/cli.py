@@ -576,7 +576,8 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
         checkpoints = {name: DEFAULT_CHECKPOINT_DIR / f"{args.skill}_{name}.pt" for name in names}
     try:
         _, episodes, _ = load_dataset(args.data, None if args.split == "all" else args.split)
-        models = {name: load_model(path) for name, path in checkpoints.items()}
+        # NB: not the recorded test error: this measures it (and must, for a retrained model).
+        models = {name: load_model(path, test_error=False) for name, path in checkpoints.items()}
     except (DatasetError, TrainingError) as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -287,16 +287,18 @@ def train(
     return figures
 
 
-def load_model(path: str | Path) -> torch.nn.Module:
+def load_model(path: str | Path, *, test_error: bool = True) -> torch.nn.Module:
     """Loads a checkpoint written by :func:`train`.
 
     The model gets ``gripper_layouts`` (per key-pose label), ``figures`` (its training run)
     and ``test_mse_mm2`` (its measured test error from ``test_errors.json`` beside it,
-    :mod:`models.test_errors`; None if not measured).
+    :mod:`models.test_errors`; None if not measured). ``test_error=False`` (the evaluator,
+    which measures that error) skips it: ``test_mse_mm2`` is None and a checkpoint changed
+    since its error was recorded loads.
 
     Raises:
-        TrainingError: Missing file, not one of this project's checkpoints, or a checkpoint
-            changed since its test error was recorded.
+        TrainingError: Missing file, not one of this project's checkpoints, or (with
+            ``test_error``) a checkpoint changed since its test error was recorded.
     """
     if not Path(path).is_file():
         raise TrainingError(f"{path}: checkpoint not found")
@@ -314,6 +316,9 @@ def load_model(path: str | Path) -> torch.nn.Module:
         for label, layout in checkpoint.get("gripper_layouts", {}).items()
     }
     model.figures = checkpoint.get("figures", {})
+    model.test_mse_mm2 = None
+    if not test_error:
+        return model
     try:
         model.test_mse_mm2 = test_error_of(path)  # None when not measured
     except RecordedErrorsError as error:

@@ -89,3 +89,24 @@ def test_bad_checkpoint_is_a_clear_error(dataset, tmp_path):
     garbage.write_bytes(b"not a checkpoint")
     result = run_executive("eval-dynamics", "--skill", "push", "--data", str(dataset), str(garbage))
     assert result.returncode == 2 and "not a readable checkpoint" in result.stderr
+
+
+def test_a_retrained_checkpoint_can_be_evaluated_and_its_error_re_recorded(dataset, tmp_path):
+    """Regression: eval-dynamics refused a checkpoint changed since its error was recorded,
+    so the command the refusal names could not fix it."""
+    from models.test_errors import test_error_of
+
+    checkpoint, record = tmp_path / "push_ours.pt", tmp_path / "test_errors.json"
+
+    def train_and_record(steps: str) -> None:
+        trained = run_executive("train", "--skill", "push", "--model", "ours", "--data", str(dataset),
+                                "--out", str(checkpoint), "--max-steps", steps, "--particles-per-object", "8")  # fmt: skip
+        assert trained.returncode == 0, trained.stderr
+        evaluated = run_executive("eval-dynamics", "--skill", "push", "--data", str(dataset), "--split", "all",
+                                  str(checkpoint), "--record", str(record))  # fmt: skip
+        assert evaluated.returncode == 0, evaluated.stderr
+
+    train_and_record("1")
+    first = test_error_of(checkpoint)
+    train_and_record("4")  # retrained: other weights, so another error
+    assert test_error_of(checkpoint) != first

@@ -119,7 +119,9 @@ def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
         parts = planner.problem("push", scene)
         opinion = planner.second_opinion(parts, scene)
     assert opinion is not None and opinion.model is second
-    assert opinion.problem.scene.object_particles.shape[1] == 16 != parts.problem.scene.object_particles.shape[1]
+    assert (
+        opinion.problem.scene.object_particles.shape[1] == 16 != parts.problem.scene.object_particles.shape[1]
+    )
     assert opinion.margin == pytest.approx(second.test_mse_mm2 * 1e-6)
     prior = dataclasses.replace(planner.prior(parts), margin=0.0)
     budget = Budget(samples=48, time_limit_s=60.0)

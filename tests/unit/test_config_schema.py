@@ -920,7 +920,10 @@ def test_model_second_opinion_loads_that_kind_for_each_skill(
 
 @pytest.mark.parametrize(
     ("kind", "message"),
-    [("ours_p99", "no sweep, push, transport checkpoint of kind 'ours_p99'"), ("../ours", "should match pattern")],
+    [
+        ("ours_p99", "no sweep, push, transport checkpoint of kind 'ours_p99'"),
+        ("../ours", "should match pattern"),
+    ],
 )
 def test_an_unknown_second_opinion_kind_is_one_line_naming_it(
     cell_dir: Path, base_data: dict[str, Any], kind: str, message: str
