@@ -3,8 +3,8 @@
 # Usage: bash models/checkpoints/train_defaults.sh QUEUE
 #   QUEUE: transport | push_sweep | all (the full models of Table 1: {skill}_ours_full, _robocraft,
 #   _object), reduced (the shipped default "ours", {skill}_ours.pt, sized for the planner's 2 s
-#   target: 8 particles per object; sweep and transport 4 senders per relation, width 48; push 6
-#   and 64), reduced_p16_transport_push | reduced_p16_sweep (the previous default,
+#   target: 8 particles per object; sweep 4 senders per relation, width 48; push 6 and 64;
+#   transport 4 and 32, retrained 2026-12-12 in place of 4 and 48), reduced_p16_transport_push | reduced_p16_sweep (the previous default,
 #   {skill}_ours_p16.pt: 16 particles, 6 senders, width 64). Two queues ran side by side, one
 #   thread each (OMP_NUM_THREADS=1).
 # Datasets first (not committed):
@@ -30,7 +30,7 @@ if [[ $queue == push_sweep || $queue == all ]]; then
     for skill in push sweep; do for model in ours robocraft object; do train "$skill" "$model" 600; done; done
 fi
 if [[ $queue == reduced ]]; then  # ran as two queues: transport | push, then sweep
-    train_reduced transport 900 8 4 48 ours
+    train_reduced transport 900 8 4 32 ours  # was 8 4 48 until 2026-12-12 (still in git history)
     train_reduced push 600 8 6 64 ours
     train_reduced sweep 600 8 4 48 ours
 fi
