@@ -6,7 +6,9 @@ machine is shared and noisy:
 - ``baseline``: the pre-speed-work path, one candidate at a time through
   :func:`models.evaluation.rollout`-style per-candidate Python collation, padded, float32.
 - ``batched``: :func:`models.batched_rollout.rollout_candidates` (tensor-only, no padding,
-  blocked edges, split first layer), float32 and bfloat16, then bfloat16 with the key poses
+  blocked edges, split first layer, one shared static node), float32, then bfloat16 (weights
+  held in bfloat16, :func:`models.training.load_planning_model`, as the executive plans), then
+  bfloat16 with the key poses
   all candidates share rolled once (``share_prefix``, transport's first 7 of 14), then that
   ``torch.compile``d (``--compile``; the one-time compile is timed apart).
 - seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, eager and (with
@@ -45,7 +47,7 @@ from executive.skill_runner import CellSkills  # noqa: E402
 from models.batched_rollout import gripper_layouts_for, rollout_candidates  # noqa: E402
 from models.optimisers import OPTIMISERS, Budget  # noqa: E402
 from models.planner import plan  # noqa: E402
-from models.training import MAX_FIXTURES, MAX_OBJECTS, load_model  # noqa: E402
+from models.training import MAX_FIXTURES, MAX_OBJECTS, load_model, load_planning_model  # noqa: E402
 from models.transitions import collate  # noqa: E402
 from skills.rotations import rotate_vector  # noqa: E402
 
@@ -148,7 +150,8 @@ def main() -> int:
     for kind in args.kinds.split(","):
         for skill in args.skills.split(","):
             checkpoint = args.checkpoint_dir / f"{skill}_{kind}.pt"
-            model = load_model(checkpoint)
+            model = load_model(checkpoint)  # float32 weights: the baseline and the fp32 column
+            planning = load_planning_model(checkpoint)  # bfloat16 weights, as the executive plans
             planner = SkillPlanner(cell, skills, demonstration, {skill: model})
             sim.reset(args.seed)
             if skill == "transport":  # transport starts after a push, as in a run
@@ -174,32 +177,32 @@ def main() -> int:
                 model, problem, args.candidates, bfloat16=False, share_prefix=False
             )
             row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(
-                model, problem, args.candidates, bfloat16=True, share_prefix=False
+                planning, problem, args.candidates, bfloat16=True, share_prefix=False
             )
             row["shared_prefix_bf16_candidates_per_s"] = batched_candidates_per_s(
-                model, problem, args.candidates, bfloat16=True
+                planning, problem, args.candidates, bfloat16=True
             )
             print(f"{tag} plans, eager ...", flush=True)
             row.update(
                 {
                     f"eager_{key}": value
-                    for key, value in plan_seconds(model, problem, args.candidates).items()
+                    for key, value in plan_seconds(planning, problem, args.candidates).items()
                 }
             )
             if args.compile:
                 print(f"{tag} compiling ...", flush=True)
                 started = time.perf_counter()
-                model.compile_propagation()
-                batched_candidates_per_s(model, problem, 64, bfloat16=True, repeats=1)
+                planning.compile_propagation()
+                batched_candidates_per_s(planning, problem, 64, bfloat16=True, repeats=1)
                 row["compile_s"] = time.perf_counter() - started
                 row["compiled_bf16_candidates_per_s"] = batched_candidates_per_s(
-                    model, problem, args.candidates, bfloat16=True
+                    planning, problem, args.candidates, bfloat16=True
                 )
                 print(f"{tag} plans, compiled (after one untimed warm-up plan) ...", flush=True)
                 # NB: the first plan recompiles for its batch shapes (a one-candidate prior, the
                 # last chunk); a long-running executive pays that once, so it is not timed.
                 plan(
-                    model,
+                    planning,
                     problem,
                     optimiser="cem",
                     budget=Budget(samples=args.candidates, iterations=5),
@@ -208,7 +211,7 @@ def main() -> int:
                 row.update(
                     {
                         f"compiled_{key}": value
-                        for key, value in plan_seconds(model, problem, args.candidates).items()
+                        for key, value in plan_seconds(planning, problem, args.candidates).items()
                     }
                 )
             if skill not in sim_seconds:

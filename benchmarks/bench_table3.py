@@ -14,6 +14,7 @@ Usage::
 
     python benchmarks/bench_table3.py [--jobs 2] [--out out/table3] [--cells shelf_035,setup_a]
         [--methods ours,ours_2skill,robocraft,heuristic,oracle] [--trials-scale 1.0]
+        [--second-opinion cell|none|KIND]
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ METHODS = ("ours", "heuristic", "ours_2skill", "robocraft", "oracle")
 _print_lock = threading.Lock()
 
 
-def shards(cells: list[str], methods: list[str], scale: float) -> list[dict]:
+def shards(cells: list[str], methods: list[str], scale: float, second_opinion: str = "cell") -> list[dict]:
     """Every shard, in priority order: cell by cell (shelf_035 first, with the oracle), each
     cell's methods, so an interrupted run has whole rows for the first cells."""
     out = []
@@ -52,6 +53,8 @@ def shards(cells: list[str], methods: list[str], scale: float) -> list[dict]:
             arguments += ["--methods", "ours", "--skills", "push,transport"]
         else:
             arguments += ["--methods", method]
+        if method != "heuristic":
+            arguments += ["--second-opinion", second_opinion]
         out.append({"name": f"{cell}_{method}", "method": method, "arguments": arguments})
     return out
 
@@ -122,6 +125,11 @@ def main() -> int:
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--trials-scale", type=float, default=1.0, help="fraction of each cell's seeds")
     parser.add_argument("--executive", default=str(ROOT / ".venv" / "bin" / "executive"))
+    parser.add_argument(
+        "--second-opinion",
+        default="cell",
+        help="bench control --second-opinion for the planned methods: cell (each cell's own), none, or a kind",
+    )
     args = parser.parse_args()
     cells = [c.strip() for c in args.cells.split(",") if c.strip()]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -130,7 +138,7 @@ def main() -> int:
         print(f"error: unknown cells or methods {unknown}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    todo = shards(cells, methods, args.trials_scale)
+    todo = shards(cells, methods, args.trials_scale, args.second_opinion)
     print(f"{len(todo)} shards, {args.jobs} at a time; logs and JSON in {args.out}", flush=True)
     rows: dict = {}
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:

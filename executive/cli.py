@@ -527,6 +527,7 @@ def command_train(args: argparse.Namespace) -> int:
             ("particles_per_object", args.particles_per_object),
             ("max_neighbours", args.max_neighbours),
             ("propagation_steps", args.propagation_steps),
+            ("gripper_particles", args.gripper_particles),
         )
         if value
     }
@@ -793,6 +794,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument(
         "--propagation-steps", type=_positive_int, help="rounds of message passing (default 3)"
+    )
+    train.add_argument(
+        "--gripper-particles",
+        type=_positive_int,
+        help="gripper particles per frame, a strided subset of the recorded 32 (default all)",
     )
     train.add_argument(
         "--mode",

@@ -68,15 +68,12 @@ def load_planner_parts(cell: LoadedCell, kind: str | None = None):
 
 
 def _load(path, compile_propagation: bool):
-    from models.training import TrainingError, load_model
+    from models.training import TrainingError, load_planning_model
 
     try:
-        model = load_model(path)
+        return load_planning_model(path, compile_propagation=compile_propagation)
     except TrainingError as error:
         raise UnsupportedCellError(f"model: {error}") from None
-    if compile_propagation:
-        model.compile_propagation()
-    return model
 
 
 def fill_goal_errors(report: dict[str, Any], planner, parts, scene) -> None:

@@ -66,6 +66,8 @@ def rollout_candidates(
     Returns:
         (B, M, P, 3): the objects at the last key pose.
     """
+    if not bfloat16 and next(model.parameters()).dtype != torch.float32:
+        raise ValueError("this model holds bfloat16 weights (a planning model): roll it with bfloat16=True")
     differentiable = torch.is_grad_enabled() and (positions_m.requires_grad or quaternions_wxyz.requires_grad)
     prefix = (
         0

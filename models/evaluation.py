@@ -34,7 +34,7 @@ class EpisodeErrors:
 def rollout(model: torch.nn.Module, episode: Episode) -> np.ndarray:
     """Predicted object particles (T, M, P, 3) through all of the episode's key poses."""
     particles = getattr(model.config, "particles_per_object", None)
-    transitions = episode_transitions(episode, particles)
+    transitions = episode_transitions(episode, particles, getattr(model.config, "gripper_particles", None))
     objects = len(episode.object_sizes)
     current = transitions[0]["object_particles"].astype(np.float32)
     predicted = [current]

@@ -54,6 +54,8 @@ class GNNConfig:
             which are uniform samples, so any prefix is too); None uses all.
         object_pooling: Pool each rigid object's particle latents every round (see
             :mod:`models.message_passing`); False in checkpoints made before it existed.
+        gripper_particles: Gripper particles used per frame (a strided subset of the
+            recorded ones, :func:`models.transitions.gripper_subset`); None uses all.
     """
 
     variant: str = "ours"
@@ -66,6 +68,7 @@ class GNNConfig:
     aux_weight: float = 0.1
     particles_per_object: int | None = None
     object_pooling: bool = False
+    gripper_particles: int | None = None
 
     def to_dict(self) -> dict:
         """Plain dict for checkpoints."""

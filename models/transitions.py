@@ -68,10 +68,29 @@ def move_gripper_particles(particles: np.ndarray, from_pose: np.ndarray, to_pose
     return local @ rotation_to.T + position_to
 
 
+def gripper_subset(episode: Episode, count: int | None) -> Episode:
+    """``episode`` with ``count`` of its recorded gripper particles (all when None).
+
+    The recorded particles are uniform samples on each finger box in turn (8 per box), so
+    every (G / count)-th keeps the same number on every box, and they stay uniform.
+
+    Raises:
+        ValueError: ``count`` does not divide the recorded count.
+    """
+    recorded = episode.gripper_particles.shape[1]
+    if count is None or count == recorded:
+        return episode
+    if count <= 0 or recorded % count:
+        raise ValueError(f"gripper_particles {count} must divide the {recorded} recorded per frame")
+    return replace(episode, gripper_particles=episode.gripper_particles[:, :: recorded // count])
+
+
 def episode_transitions(
-    episode: Episode, particles_per_object: int | None = None
+    episode: Episode, particles_per_object: int | None = None, gripper_particles: int | None = None
 ) -> list[dict[str, np.ndarray]]:
-    """The transitions of one episode as arrays (unpadded), optionally with fewer particles."""
+    """The transitions of one episode as arrays (unpadded), optionally with fewer particles
+    per object (a prefix) and fewer gripper particles (:func:`gripper_subset`)."""
+    episode = gripper_subset(episode, gripper_particles)
     if particles_per_object is not None:
         keep = slice(0, particles_per_object)
         episode = replace(

@@ -110,3 +110,22 @@ def test_a_retrained_checkpoint_can_be_evaluated_and_its_error_re_recorded(datas
     first = test_error_of(checkpoint)
     train_and_record("4")  # retrained: other weights, so another error
     assert test_error_of(checkpoint) != first
+
+
+def test_a_model_on_a_subset_of_the_gripper_particles_trains_plans_and_evaluates(dataset, tmp_path):
+    from models.training import load_model
+
+    checkpoint = tmp_path / "push_ours.pt"
+    trained = run_executive("train", "--skill", "push", "--model", "ours", "--data", str(dataset), "--out",
+                            str(checkpoint), "--max-steps", "2", "--particles-per-object", "8",
+                            "--gripper-particles", "16")  # fmt: skip
+    assert trained.returncode == 0, trained.stderr
+    model = load_model(checkpoint, test_error=False)
+    assert model.config.gripper_particles == 16
+    assert {tuple(layout.shape) for layout in model.gripper_layouts.values()} == {(16, 3)}
+    evaluated = run_executive("eval-dynamics", "--skill", "push", "--data", str(dataset), "--split", "all",
+                              str(checkpoint))  # fmt: skip
+    assert evaluated.returncode == 0, evaluated.stderr
+    bad = run_executive("train", "--skill", "push", "--model", "ours", "--data", str(dataset), "--out",
+                        str(tmp_path / "bad.pt"), "--max-steps", "1", "--gripper-particles", "5")  # fmt: skip
+    assert bad.returncode == 2 and "gripper_particles 5 must divide the 32 recorded" in bad.stderr, bad.stderr

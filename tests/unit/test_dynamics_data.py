@@ -111,3 +111,24 @@ def test_loader_rejects_inconsistent_frames(tmp_path):
         handle["ep_000000"].create_dataset("time_s", data=np.zeros(5))
     with pytest.raises(DatasetError, match="ep_000000/time_s: 5 frames, object_particles has 3"):
         load_dataset(tmp_path)
+
+
+def test_the_gripper_subset_keeps_as_many_particles_on_every_finger_box():
+    import dataclasses
+
+    from models.transitions import gripper_subset
+
+    @dataclasses.dataclass(frozen=True)
+    class Frames:  # stands in for an Episode: the one field gripper_subset reads and replaces
+        gripper_particles: np.ndarray
+
+    frames, boxes, per_box = 3, 4, 8  # as recorded: 8 particles on each of the 4 finger boxes in turn
+    box_of = np.repeat(np.arange(boxes), per_box).astype(float)  # particle i lies on box i // 8
+    episode = Frames(np.broadcast_to(box_of[None, :, None], (frames, boxes * per_box, 3)).copy())
+    for count in (16, 8, 4):
+        kept = gripper_subset(episode, count).gripper_particles
+        assert kept.shape == (frames, count, 3)
+        assert np.bincount(kept[0, :, 0].astype(int), minlength=boxes).tolist() == [count // boxes] * boxes
+    assert gripper_subset(episode, None) is episode and gripper_subset(episode, 32) is episode
+    with pytest.raises(ValueError, match="gripper_particles 12 must divide the 32 recorded"):
+        gripper_subset(episode, 12)
