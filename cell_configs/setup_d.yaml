@@ -71,6 +71,7 @@ planner:
   time_limit_s: 10.0  # a cap: 1,000 candidates take 2-4 s eager, under 2 s with model.compile (benchmarks/bench_planning.py)
 model:
   kind: ours
+  second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)
 demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)
 perception:
   source: ground_truth

@@ -81,6 +81,7 @@ planner:
   trust_margin: test_error
 model:
   kind: ours
+  second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)
 demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)
 perception:
   source: ground_truth
