@@ -914,8 +914,9 @@ def test_model_second_opinion_loads_that_kind_for_each_skill(
     assert set(second) == set(models) == {"sweep", "push", "transport"}
     for skill, model in second.items():  # the previous default: 16 particles per object
         assert model.config.particles_per_object == 16 != models[skill].config.particles_per_object
-    assert load_planner_parts(load_cell(BASE_CELL))[2] == {}
     assert load_planner_parts(load_cell(path), kind="robocraft")[2] == {}  # it belongs to ours
+    without = write_cell(cell_dir, mutated(base_data, (("model", "second_opinion"), None)), "without.yaml")
+    assert load_planner_parts(load_cell(without))[2] == {}
 
 
 @pytest.mark.parametrize(
