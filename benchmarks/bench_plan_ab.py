@@ -1,0 +1,83 @@
+"""A/B of planning speed between checkpoints of one skill, in one process.
+
+Alternates CEM plans of 1,000 candidates (5 x 200, no prior) between the checkpoints, each
+loaded as the executive plans (:func:`models.training.load_planning_model`), on shelf_035
+seed 0 (transport after the heuristic push); prints each one's median and its speed against
+the first. Alternating in one process keeps the ratios meaningful on a shared, noisy
+machine, where the same plan's absolute time varies by a third between runs.
+
+Usage::
+
+    python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from executive.backends.sim.cell import SimCell  # noqa: E402
+from executive.backends.sim.robot import SimRobot  # noqa: E402
+from executive.config.loading import load_cell  # noqa: E402
+from executive.demonstrations import load_demonstration  # noqa: E402
+from executive.skill_planning import SkillPlanner  # noqa: E402
+from executive.skill_runner import CellSkills  # noqa: E402
+from models.optimisers import Budget  # noqa: E402
+from models.planner import plan  # noqa: E402
+from models.training import load_planning_model  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("skill", choices=["sweep", "push", "transport"])
+    parser.add_argument("checkpoints", nargs="+", type=Path)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--cell", default="cell_configs/shelf_035.yaml")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    cell = load_cell(args.cell)
+    demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
+    with SimCell(cell, 0) as sim:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        if args.skill == "transport":
+            skills.execute("push", skills.heuristic("push"))
+        scene = sim.state()
+        models = [load_planning_model(path) for path in args.checkpoints]
+        problems = [
+            SkillPlanner(cell, skills, demonstration, {args.skill: model}).problem(args.skill, scene).problem
+            for model in models
+        ]
+    times: list[list[float]] = [[] for _ in models]
+    for repeat in range(args.repeats):
+        for index, (model, problem) in enumerate(zip(models, problems)):
+            started = time.perf_counter()
+            plan(
+                model,
+                problem,
+                optimiser="cem",
+                budget=Budget(samples=1000, iterations=5, time_limit_s=600),
+                seed=repeat,
+            )
+            times[index].append(time.perf_counter() - started)
+            print(
+                f"repeat {repeat + 1}/{args.repeats} {args.checkpoints[index].name}: {times[index][-1]:.2f} s",
+                flush=True,
+            )
+    base = statistics.median(times[0])
+    for path, runs in zip(args.checkpoints, times):
+        median = statistics.median(runs)
+        print(f"{path}: median {median:.2f} s per CEM plan of 1000 ({', '.join(f'{t:.2f}' for t in runs)}), "
+              f"{base / median:.2f}x the first")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
