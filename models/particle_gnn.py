@@ -192,12 +192,7 @@ class ParticleGNN(MessagePassingNetwork):
         # The graph's nodes: dynamic (d), static (1 shared, or s), gripper (g).
         statics = 1 if shared_static else s
         graph_nodes = d + statics + g
-        if shared_static:
-            static_any = static_valid.any(dim=1, keepdim=True)  # (B, 1)
-            static_object = torch.full((1,), m, device=device)
-        else:
-            static_any = static_valid
-            static_object = m + torch.arange(f, device=device).repeat_interleave(p)
+        static_any = static_valid.any(dim=1, keepdim=True) if shared_static else static_valid  # (B, statics)
 
         def compact(index: torch.Tensor) -> torch.Tensor:
             """Node index within a graph of (dynamic, static, gripper) -> the graph's node."""
@@ -226,7 +221,7 @@ class ParticleGNN(MessagePassingNetwork):
         features = features * valid.unsqueeze(-1)
 
         # Group of each node: its (graph, dynamic object) pair; fixtures and gripper: none.
-        node_object = torch.cat([object_index, static_object, torch.full((g,), -1, device=device)])
+        node_object = torch.cat([object_index, torch.full((statics + g,), -1, device=device)])
         groups = torch.where(
             (kind == DYNAMIC)[None] & valid,
             torch.arange(b, device=device)[:, None] * m + node_object.clamp_min(0)[None],
