@@ -142,6 +142,6 @@ def _roll(model, scene: PlanningScene, current, position, quaternion, positions_
             gripper_motion=gripper_planned - gripper_now,
             gripper_next=gripper_planned,
         )
-        current, _ = model(batch)
+        current, _ = model(batch, predict_gripper=False)
         position, quaternion = target_position, target_quaternion
     return current, position, quaternion

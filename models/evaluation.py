@@ -45,7 +45,7 @@ def rollout(model: torch.nn.Module, episode: Episode) -> np.ndarray:
             step["object_offsets"] = current - current.mean(axis=1, keepdims=True)
             step["object_next"] = current  # unused by the model
             batch = collate([step], MAX_OBJECTS, MAX_FIXTURES)
-            next_objects, _ = model(batch)
+            next_objects, _ = model(batch, predict_gripper=False)
             current = next_objects[0, :objects].numpy()
             predicted.append(current)
     return np.stack(predicted)

@@ -152,6 +152,11 @@ def build_edges_blocked(
         gripper_m: (B, G, 3) gripper particles (all valid).
         object_radius_m, gripper_radius_m, max_neighbours, dynamic_static: As in
             :func:`build_edges`.
+
+    Returns:
+        The edges, grouped by relation in the order of the module table (the
+        ``OBJECT_GRIPPER`` edges last: :meth:`models.particle_gnn.ParticleGNN.forward`
+        relies on it to skip them).
     """
     d, s = dynamic_m.shape[1], static_m.shape[1]
     inf = float("inf")

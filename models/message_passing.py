@@ -8,6 +8,26 @@ that belongs to a group (a rigid object's particles) on [node, mean of its group
 particles of one rigid object share one motion, so this gives every particle what its
 whole object senses (contact at one end, support at the other) in one hop instead of
 several (the hierarchical root particles of DPI-Net serve the same purpose).
+
+Without a gradient (planning, evaluation) :meth:`MessagePassingNetwork.propagate` runs a
+fused path that computes the same thing with fewer passes over the edge tensors, which are
+what a plan's time goes into (they are memory-bound on these CPUs):
+
+- the receiver and sender terms of an edge's first layer are gathered and summed by one
+  ``embedding_bag`` over a (2V, H) table, not two ``index_select`` and an add;
+- each node's incoming sum is one ``embedding_bag`` over the edges sorted by receiver, not
+  ``index_add_`` (measured 4-5x faster here for bfloat16; it accumulates in float32);
+- a linear layer and the ReLU or residual add after it are one oneDNN call
+  (``torch.ops.mkldnn._linear_pointwise``, the kernels inductor itself emits on CPU).
+
+- the edge tensors are padded to one of a few row counts (:func:`padded_rows`): oneDNN
+  builds a kernel ("primitive") for every new matrix shape, measured here at 0.8-1 ms a call
+  against 0.05-1 ms for the product itself, and every graph has a different edge count, so
+  without padding nearly every edge-sized layer paid that. Padding rows are computed and
+  never summed into a node.
+
+It agrees with the reference path to the rounding of the dtype it runs in (tested); with a
+gradient the reference path runs, so training is unchanged.
 """
 
 from __future__ import annotations
@@ -20,6 +40,57 @@ def _mlp_tail(tail: nn.Sequential, pre: torch.Tensor) -> torch.Tensor:
     """``tail(pre)`` for the [ReLU, Linear, ReLU, Linear] after an MLP's first layer, with the
     ReLUs in place (``pre`` is overwritten; no copy of an edge-sized tensor per ReLU)."""
     return tail[3](torch.relu_(tail[1](torch.relu_(pre))))
+
+
+def _fused_linear(x: torch.Tensor, layer: nn.Linear, then: str = "none", other: torch.Tensor | None = None):
+    """``layer(x)`` followed by ``then`` (``"none"``, ``"relu"``, or ``"add"`` of ``other``) in
+    one oneDNN call, in ``x``'s dtype (weights cast to it; no autocast here)."""
+    weight = layer.weight.to(x.dtype)
+    bias = None if layer.bias is None else layer.bias.to(x.dtype)
+    if then == "add":
+        return torch.ops.mkldnn._linear_pointwise.binary(x, other.to(x.dtype), weight, bias, "add")
+    return torch.ops.mkldnn._linear_pointwise(x, weight, bias, then, [], "")
+
+
+def _fused_mlp(block: nn.Sequential, x: torch.Tensor, residual: torch.Tensor | None = None) -> torch.Tensor:
+    """``block(x)`` (+ ``residual``) for an :func:`mlp`, each ReLU fused into its layer."""
+    x = _fused_linear(_fused_linear(x, block[0], "relu"), block[2], "relu")
+    return _fused_linear(x, block[4], "none" if residual is None else "add", residual)
+
+
+def fused_path_available() -> bool:
+    """Whether this torch build has the oneDNN fused linear kernels the fused path uses."""
+    return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+
+
+def padded_rows(rows: int) -> int:
+    """``rows`` rounded up to a multiple of 1/16 of its next power of two (at least 64): at
+    most 1/16 more rows, 16 shapes per doubling, so oneDNN's kernel cache keeps hitting."""
+    step = max(64, (1 << max(rows - 1, 1).bit_length()) // 16)
+    return -(-rows // step) * step
+
+
+def _pad_rows(tensor: torch.Tensor, rows: int) -> torch.Tensor:
+    """``tensor`` with zero rows appended up to ``rows``."""
+    missing = rows - tensor.shape[0]
+    return tensor if missing == 0 else torch.cat([tensor, tensor.new_zeros(missing, *tensor.shape[1:])])
+
+
+class _ReceiverSum:
+    """Sums edge rows (E, H) into their receivers (V, H) with one ``embedding_bag``: the
+    edges sorted by receiver (stable) form one bag per node (empty bags give zeros)."""
+
+    def __init__(self, receivers: torch.Tensor, nodes: int, order: torch.Tensor | None = None):
+        self.order = torch.argsort(receivers, stable=True) if order is None else order
+        counts = torch.bincount(receivers, minlength=nodes)
+        self.offsets = counts.cumsum(0) - counts
+
+    def prefix(self, receivers: torch.Tensor, edges: int, nodes: int) -> _ReceiverSum:
+        """The same for the first ``edges`` edges only (the order filtered, not re-sorted)."""
+        return _ReceiverSum(receivers[:edges], nodes, self.order[self.order < edges])
+
+    def __call__(self, rows: torch.Tensor) -> torch.Tensor:
+        return nn.functional.embedding_bag(self.order, rows, self.offsets, mode="sum")
 
 
 def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
@@ -74,6 +145,8 @@ class MessagePassingNetwork(nn.Module):
         senders: torch.Tensor,
         groups: torch.Tensor | None = None,
         group_count: int = 0,
+        final_edges: int | None = None,
+        fused: bool | None = None,
     ) -> torch.Tensor:
         """Decoded node outputs.
 
@@ -85,10 +158,20 @@ class MessagePassingNetwork(nn.Module):
             groups: Shape (V,), the group (0 .. group_count - 1) of each node, -1 for none;
                 used only by a network built with ``pooling``.
             group_count: Number of groups.
+            final_edges: Update only the first ``final_edges`` edges in the last round: the
+                caller puts last the edges whose receivers' outputs it will not read (their
+                last-round messages reach nothing else), so those outputs are stale and every
+                other one is exact. None updates every edge.
+            fused: Run the fused path (see the module docstring); None: whenever no
+                gradient is being recorded and this torch build has the kernels.
 
         Returns:
             Shape (V, outputs).
         """
+        if fused is None:
+            fused = not torch.is_grad_enabled() and fused_path_available()
+        if fused:
+            return self._propagate_fused(nodes, edges, receivers, senders, groups, group_count, final_edges)
         node_latent = self.node_encoder(nodes)
         edge_latent = _mlp_tail(self.edge_encoder[1:], self.edge_encoder[0](edges))
         if self.group_updates is not None and groups is not None:
@@ -97,7 +180,11 @@ class MessagePassingNetwork(nn.Module):
             member_group = groups[member_index]
             count = torch.zeros(group_count, 1, dtype=nodes.dtype, device=nodes.device)
             count.index_add_(0, member_group, torch.ones_like(member_group, dtype=nodes.dtype).unsqueeze(-1))
+        steps = len(self.edge_updates)
         for step, (edge_update, node_update) in enumerate(zip(self.edge_updates, self.node_updates)):
+            if step == steps - 1 and final_edges is not None:
+                edge_latent = edge_latent[:final_edges]
+                receivers, senders = receivers[:final_edges], senders[:final_edges]
             # NB: the first layer on [edge, receiver, sender] is split into its three blocks so
             # the node blocks are applied once per node, not once per edge (same result).
             # The bias rides on the per-node receiver term; the per-edge sums are in place.
@@ -121,3 +208,56 @@ class MessagePassingNetwork(nn.Module):
                 update = self.group_updates[step](torch.cat([members, pooled[member_group]], dim=-1))
                 node_latent = node_latent.index_add(0, member_index, update)
         return self.decoder(node_latent)
+
+    def _propagate_fused(self, nodes, edges, receivers, senders, groups, group_count, final_edges):
+        """:meth:`propagate`'s fused path (no gradient): the same rounds, fewer passes."""
+        dtype = (
+            torch.get_autocast_dtype("cpu")
+            if torch.is_autocast_enabled("cpu")
+            else self.decoder[0].weight.dtype
+        )
+        with torch.autocast("cpu", enabled=False):
+            count = nodes.shape[0]
+            rows = padded_rows(edges.shape[0])
+            node_latent = _fused_mlp(self.node_encoder, nodes.to(dtype))
+            edge_latent = _fused_mlp(self.edge_encoder, _pad_rows(edges.to(dtype), rows))
+            # Row 2v of the table is node v's receiver term, row 2v + 1 its sender term.
+            pairs = _pad_rows(torch.stack([2 * receivers, 2 * senders + 1], dim=1), rows)
+            into_receivers = _ReceiverSum(receivers, count)  # real edges only: padding is never summed
+            if self.group_updates is not None and groups is not None:
+                member_index = (groups >= 0).nonzero(as_tuple=True)[0]
+                member_group = groups[member_index]
+                # The particle model's members are already sorted (graph-major, then object).
+                ordered = bool((member_group[1:] >= member_group[:-1]).all())
+                into_groups = _ReceiverSum(
+                    member_group, group_count, torch.arange(len(member_group)) if ordered else None
+                )
+                count_per_group = torch.bincount(member_group, minlength=group_count).clamp_min(1)
+            steps = len(self.edge_updates)
+            hidden = node_latent.shape[-1]
+            for step, (edge_update, node_update) in enumerate(zip(self.edge_updates, self.node_updates)):
+                if step == steps - 1 and final_edges is not None:
+                    kept = padded_rows(final_edges)
+                    edge_latent, pairs = edge_latent[:kept], pairs[:kept]
+                    into_receivers = into_receivers.prefix(receivers, final_edges, count)
+                first = edge_update[0]
+                weight = first.weight.to(dtype)
+                node_weight = torch.cat([weight[:, hidden : 2 * hidden], weight[:, 2 * hidden :]])  # (2H, H)
+                node_bias = torch.cat([first.bias.to(dtype), torch.zeros_like(first.bias, dtype=dtype)])
+                table = nn.functional.linear(node_latent, node_weight, node_bias).reshape(2 * count, hidden)
+                pre = nn.functional.embedding_bag(pairs, table, mode="sum")
+                pre = torch.ops.mkldnn._linear_pointwise.binary(
+                    edge_latent, pre, weight[:, :hidden].contiguous(), None, "add"
+                )
+                pre = _fused_linear(torch.relu_(pre), edge_update[2], "relu")
+                edge_latent = _fused_linear(pre, edge_update[4], "add", edge_latent)
+                incoming = into_receivers(edge_latent)
+                node_latent = _fused_mlp(node_update, torch.cat([node_latent, incoming], dim=-1), node_latent)
+                if self.group_updates is not None and groups is not None:
+                    members = node_latent[member_index]
+                    pooled = into_groups(members) / count_per_group.unsqueeze(-1).to(dtype)
+                    update = _fused_mlp(
+                        self.group_updates[step], torch.cat([members, pooled[member_group]], dim=-1)
+                    )
+                    node_latent = node_latent.index_add(0, member_index, update)
+            return _fused_mlp(self.decoder, node_latent)

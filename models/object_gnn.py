@@ -55,11 +55,15 @@ class ObjectGNN(MessagePassingNetwork):
         self.config = config
         self.normalisation = normalisation
 
-    def forward(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, batch: TransitionBatch, *, predict_gripper: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicts one transition.
 
         Args:
             batch: B transitions (M objects of P particles, F fixtures, G gripper particles).
+            predict_gripper: Accepted for the particle model's interface; the gripper
+                output here is only its planned motion, which costs nothing.
 
         Returns:
             (objects, gripper): next positions (B, M, P, 3) and the gripper particles moved by

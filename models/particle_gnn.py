@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from models.graph import DYNAMIC, GRIPPER, RELATIONS, STATIC, build_edges_blocked
+from models.graph import DYNAMIC, GRIPPER, OBJECT_GRIPPER, RELATIONS, STATIC, build_edges_blocked
 from models.message_passing import MessagePassingNetwork
 from models.rigid import rigidify
 from models.transitions import TransitionBatch
@@ -123,8 +123,8 @@ class ParticleGNN(MessagePassingNetwork):
         self.normalisation = normalisation
 
     def forward(
-        self, batch: TransitionBatch, *, shared_static: bool = True
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+        self, batch: TransitionBatch, *, shared_static: bool = True, predict_gripper: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Predicts one transition.
 
         Args:
@@ -132,10 +132,14 @@ class ParticleGNN(MessagePassingNetwork):
             shared_static: Give each graph's static particles one shared node (exact, see
                 below); False keeps one node per static particle (the reference it is
                 tested against).
+            predict_gripper: Also predict the gripper particles (the auxiliary loss's
+                target). False (planning) skips the last round's object-to-gripper edges,
+                whose messages reach only the gripper: the objects are exactly the same,
+                and a quarter of the last round's edges are saved.
 
         Returns:
-            (objects, gripper): predicted next positions, shapes (B, M, P, 3) and (B, G, 3);
-            each object moved rigidly.
+            (objects, gripper): predicted next positions, shapes (B, M, P, 3) and (B, G, 3)
+            (None without ``predict_gripper``); each object moved rigidly.
 
         NB: every valid static particle has the same features (kind, zero offset, gravity)
         and never receives a message, so all of them carry the same latent at every round;
@@ -227,13 +231,21 @@ class ParticleGNN(MessagePassingNetwork):
             torch.arange(b, device=device)[:, None] * m + node_object.clamp_min(0)[None],
             torch.full((b, graph_nodes), -1, device=device),
         ).reshape(-1)
+        # The object-to-gripper edges come last (build_edges_blocked's order).
+        final_edges = None if predict_gripper else int((edges.relation != OBJECT_GRIPPER).sum())
         decoded = self.propagate(
-            features.reshape(b * graph_nodes, NODE_FEATURES), edge_features, receivers, senders, groups, b * m
+            features.reshape(b * graph_nodes, NODE_FEATURES),
+            edge_features,
+            receivers,
+            senders,
+            groups,
+            b * m,
+            final_edges=final_edges,
         )
         motion = decoded.reshape(b, graph_nodes, 3).to(dtype) * scale.motion_std_m
 
         objects = (dynamic_m + motion[:, :d]).reshape(b, m, p, 3)
-        gripper = batch.gripper_particles + motion[:, d + statics :]
+        gripper = batch.gripper_particles + motion[:, d + statics :] if predict_gripper else None
         # Rigid fits of real objects only: an all-zero padding object would make the SVD's
         # gradient NaN, and NaN times a zero mask is still NaN.
         valid_objects = batch.object_valid

@@ -84,3 +84,26 @@ def test_the_gradient_through_the_shared_static_node_matches_the_reference():
         ((objects - batch.object_particles) ** 2).sum().add((gripper**2).sum()).backward()
         gradients.append(torch.cat([p.grad.flatten() for p in model.parameters() if p.grad is not None]))
     assert torch.allclose(gradients[0], gradients[1], atol=1e-5, rtol=1e-4)
+
+
+@pytest.mark.parametrize("variant", ["ours", "robocraft"])
+def test_skipping_the_gripper_prediction_leaves_the_objects_exactly_as_they_were(variant):
+    """Planning drops the last round's object-to-gripper edges (``predict_gripper=False``):
+    the objects must not change at all, and the skipped edges must exist in this batch (or
+    the test would pass vacuously)."""
+    batch, model = _batch(torch.Generator().manual_seed(6)), _model(variant)
+    calls = []
+    propagate = model.propagate
+
+    def spy(nodes, edges, *args, final_edges=None):
+        calls.append((edges.shape[0], final_edges))
+        return propagate(nodes, edges, *args, final_edges=final_edges)
+
+    model.propagate = spy
+    with torch.no_grad():
+        objects, gripper = model(batch)
+        planned, no_gripper = model(batch, predict_gripper=False)
+    assert no_gripper is None and gripper is not None
+    assert torch.equal(objects, planned)
+    (all_edges, none), (same_edges, kept) = calls
+    assert none is None and all_edges == same_edges and 0 < kept < all_edges, calls
