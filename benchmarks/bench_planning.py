@@ -8,12 +8,17 @@ machine is shared and noisy:
 - ``batched``: :func:`models.batched_rollout.rollout_candidates` (tensor-only, no padding,
   blocked edges, split first layer, one shared static node), float32, then bfloat16 (weights
   held in bfloat16, :func:`models.training.load_planning_model`, as the executive plans), then
-  bfloat16 with the key poses
-  all candidates share rolled once (``share_prefix``, transport's first 7 of 14), then that
+  bfloat16 with the key poses all candidates share rolled once (``share_prefix``,
+  transport's first 7 of 14): all on the reference message passing; then today's path (the
+  fused message passing, no object-to-gripper edges in the last round), then that
   ``torch.compile``d (``--compile``; the one-time compile is timed apart).
-- seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, eager and (with
-  ``--compile``) compiled, after one untimed warm-up plan (the first compiled plan recompiles
-  for its batch shapes).
+- seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, the best and the
+  median of ``--plan-repeats`` plans: eager on the ``reference`` path (every edge of the last
+  round, no fused kernels: the fifth session's starting point), eager on today's path (the
+  fused no-gradient message passing of :mod:`models.message_passing`, the last round's
+  object-to-gripper edges skipped), and (with ``--compile``) compiled, after one untimed
+  warm-up plan (the first compiled plan recompiles for its batch shapes). NB: gradient descent
+  records a gradient, so it runs the reference message passing on every path.
 - ``--kinds``: several checkpoint kinds in the same run (e.g. ``ours,ours_full``: the shipped
   reduced model against the full one).
 - the simulator's cost per candidate: executing one candidate's skill in the simulated cell
@@ -22,7 +27,8 @@ machine is shared and noisy:
 Usage::
 
     python benchmarks/bench_planning.py [--skills sweep,push,transport] [--kinds ours,ours_full]
-        [--checkpoint-dir DIR] [--candidates 1000] [--threads 2] [--compile] [--json PATH]
+        [--checkpoint-dir DIR] [--candidates 1000] [--plan-repeats 3] [--threads 2] [--compile]
+        [--json PATH]
 """
 
 from __future__ import annotations
@@ -114,16 +120,28 @@ def batched_candidates_per_s(
     return count / best
 
 
-def plan_seconds(model, problem, candidates: int) -> dict:
-    """Seconds, candidates evaluated and cost of one plan per optimiser."""
+def plan_seconds(model, problem, candidates: int, repeats: int) -> dict:
+    """Per optimiser: the best and median seconds of ``repeats`` plans (seed 0 each, so the
+    same candidates), candidates evaluated and the plan's cost."""
     row = {}
     for optimiser in OPTIMISERS:
         budget = Budget(samples=candidates, iterations=5, time_limit_s=600)
-        result = plan(model, problem, optimiser=optimiser, budget=budget, seed=0)
-        row[f"{optimiser}_s_per_plan"] = result.plan_time_s
-        row[f"{optimiser}_candidates"] = result.evaluated
-        row[f"{optimiser}_cost"] = result.cost
+        results = [plan(model, problem, optimiser=optimiser, budget=budget, seed=0) for _ in range(repeats)]
+        seconds = [result.plan_time_s for result in results]
+        row[f"{optimiser}_s_per_plan"] = min(seconds)
+        row[f"{optimiser}_s_per_plan_median"] = float(np.median(seconds))
+        row[f"{optimiser}_candidates"] = results[0].evaluated
+        row[f"{optimiser}_cost"] = results[0].cost
     return row
+
+
+def reference_path(model: torch.nn.Module) -> torch.nn.Module:
+    """``model`` run the way it was before the fused path: every edge in the last round and
+    the reference message passing (same weights; the object outputs agree to bf16 rounding)."""
+    propagate, forward = model.propagate, model.forward
+    model.propagate = lambda *args, **kwargs: propagate(*args, **{**kwargs, "fused": False})
+    model.forward = lambda batch, **kwargs: forward(batch)  # predict_gripper defaults to True
+    return model
 
 
 def main() -> int:
@@ -134,6 +152,7 @@ def main() -> int:
     parser.add_argument("--kinds", default="ours", help="checkpoint kinds, {skill}_{kind}.pt")
     parser.add_argument("--candidates", type=int, default=1000)
     parser.add_argument("--baseline-candidates", type=int, default=10)
+    parser.add_argument("--plan-repeats", type=int, default=3, help="plans per optimiser (best and median)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--compile", action="store_true", help="also measure torch.compile'd message passing")
     parser.add_argument("--seed", type=int, default=0)
@@ -150,8 +169,10 @@ def main() -> int:
     for kind in args.kinds.split(","):
         for skill in args.skills.split(","):
             checkpoint = args.checkpoint_dir / f"{skill}_{kind}.pt"
-            model = load_model(checkpoint)  # float32 weights: the baseline and the fp32 column
+            # float32 weights: the baseline and the fp32 column, both on the reference path
+            model = reference_path(load_model(checkpoint))
             planning = load_planning_model(checkpoint)  # bfloat16 weights, as the executive plans
+            reference = reference_path(load_planning_model(checkpoint))
             planner = SkillPlanner(cell, skills, demonstration, {skill: model})
             sim.reset(args.seed)
             if skill == "transport":  # transport starts after a push, as in a run
@@ -177,18 +198,24 @@ def main() -> int:
                 model, problem, args.candidates, bfloat16=False, share_prefix=False
             )
             row["batched_bf16_candidates_per_s"] = batched_candidates_per_s(
-                planning, problem, args.candidates, bfloat16=True, share_prefix=False
+                reference, problem, args.candidates, bfloat16=True, share_prefix=False
+            )
+            row["reference_bf16_candidates_per_s"] = batched_candidates_per_s(
+                reference, problem, args.candidates, bfloat16=True
             )
             row["shared_prefix_bf16_candidates_per_s"] = batched_candidates_per_s(
                 planning, problem, args.candidates, bfloat16=True
             )
-            print(f"{tag} plans, eager ...", flush=True)
-            row.update(
-                {
-                    f"eager_{key}": value
-                    for key, value in plan_seconds(planning, problem, args.candidates).items()
-                }
-            )
+            print(f"{tag} plans, eager, reference path then today's ...", flush=True)
+            for path, network in (("reference", reference), ("eager", planning)):
+                row.update(
+                    {
+                        f"{path}_{key}": value
+                        for key, value in plan_seconds(
+                            network, problem, args.candidates, args.plan_repeats
+                        ).items()
+                    }
+                )
             if args.compile:
                 print(f"{tag} compiling ...", flush=True)
                 started = time.perf_counter()
@@ -211,7 +238,9 @@ def main() -> int:
                 row.update(
                     {
                         f"compiled_{key}": value
-                        for key, value in plan_seconds(planning, problem, args.candidates).items()
+                        for key, value in plan_seconds(
+                            planning, problem, args.candidates, args.plan_repeats
+                        ).items()
                     }
                 )
             if skill not in sim_seconds:
@@ -238,30 +267,40 @@ def main() -> int:
     )
     print("candidates/s of the rollout, and the simulator's cost per candidate over the fastest GNN path:")
     print(
-        "| model | skill | K | per-candidate loop | batched fp32 | batched bf16 | + shared prefix | + compiled | compile s | sim s/cand | sim/GNN |"
+        "| model | skill | K | per-candidate loop | batched fp32 | batched bf16 | + shared prefix (reference path) "
+        "| + fused, no gripper edges last round | + compiled | compile s | sim s/cand | sim/GNN |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         compiled = f"{row['compiled_bf16_candidates_per_s']:.1f}" if "compile_s" in row else "-"
         compile_s = f"{row['compile_s']:.0f}" if "compile_s" in row else "-"
         print(
             f"| {row['kind']} | {row['skill']} | {row['key_poses']} | {row['baseline_candidates_per_s']:.1f} | "
             f"{row['batched_fp32_candidates_per_s']:.1f} | {row['batched_bf16_candidates_per_s']:.1f} | "
+            f"{row['reference_bf16_candidates_per_s']:.1f} | "
             f"{row['shared_prefix_bf16_candidates_per_s']:.1f} | {compiled} | {compile_s} | "
             f"{row['simulator_s_per_candidate']:.2f} | {row['simulator_over_gnn_cost_ratio']:.0f} |"
         )
     print()
-    print(f"seconds per plan of {args.candidates} candidates (eager / compiled):")
-    print("| model | skill | random shooting | CEM | gradient descent |")
-    print("|---|---|---|---|---|")
+    paths = ["reference", "eager"] + (["compiled"] if args.compile else [])
+    print(
+        f"seconds per plan of {args.candidates} candidates, best (median) of {args.plan_repeats}, "
+        f"paths {' / '.join(paths)}:"
+    )
+    print("| model | skill | random shooting | CEM | gradient descent | CEM speed-up over reference |")
+    print("|---|---|---|---|---|---|")
     for row in rows:
         cells = []
         for optimiser in OPTIMISERS:
-            text = f"{row[f'eager_{optimiser}_s_per_plan']:.2f}"
-            if "compile_s" in row:
-                text += f" / {row[f'compiled_{optimiser}_s_per_plan']:.2f}"
-            cells.append(text)
-        print(f"| {row['kind']} | {row['skill']} | {' | '.join(cells)} |")
+            cells.append(
+                " / ".join(
+                    f"{row[f'{path}_{optimiser}_s_per_plan']:.2f} ({row[f'{path}_{optimiser}_s_per_plan_median']:.2f})"
+                    for path in paths
+                    if f"{path}_{optimiser}_s_per_plan" in row
+                )
+            )
+        ratio = row["reference_cem_s_per_plan"] / row["eager_cem_s_per_plan"]
+        print(f"| {row['kind']} | {row['skill']} | {' | '.join(cells)} | {ratio:.2f}x |")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return 0
