@@ -161,7 +161,9 @@ class MessagePassingNetwork(nn.Module):
             final_edges: Update only the first ``final_edges`` edges in the last round: the
                 caller puts last the edges whose receivers' outputs it will not read (their
                 last-round messages reach nothing else), so those outputs are stale and every
-                other one is exact. None updates every edge.
+                other one is exact. None updates every edge. Honoured only without a gradient:
+                under autograd the slice measured slower than updating every edge (gradient
+                descent plans 1.25x slower: new kernel shapes, the slice's backward).
             fused: Run the fused path (see the module docstring); None: whenever no
                 gradient is being recorded and this torch build has the kernels.
 
@@ -182,7 +184,7 @@ class MessagePassingNetwork(nn.Module):
             count.index_add_(0, member_group, torch.ones_like(member_group, dtype=nodes.dtype).unsqueeze(-1))
         steps = len(self.edge_updates)
         for step, (edge_update, node_update) in enumerate(zip(self.edge_updates, self.node_updates)):
-            if step == steps - 1 and final_edges is not None:
+            if step == steps - 1 and final_edges is not None and not torch.is_grad_enabled():
                 edge_latent = edge_latent[:final_edges]
                 receivers, senders = receivers[:final_edges], senders[:final_edges]
             # NB: the first layer on [edge, receiver, sender] is split into its three blocks so
