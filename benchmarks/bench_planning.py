@@ -13,7 +13,7 @@ machine is shared and noisy:
   fused message passing, no object-to-gripper edges in the last round), then that
   ``torch.compile``d (``--compile``; the one-time compile is timed apart).
 - seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, the best and the
-  median of ``--plan-repeats`` plans: eager on the ``reference`` path (every edge of the last
+  median of ``--plan-repeats`` plans (seeds 0, 1, ...: fresh candidates each): eager on the ``reference`` path (every edge of the last
   round, no fused kernels: the fifth session's starting point), eager on today's path (the
   fused no-gradient message passing of :mod:`models.message_passing`, the last round's
   object-to-gripper edges skipped), and (with ``--compile``) compiled, after one untimed
@@ -121,12 +121,15 @@ def batched_candidates_per_s(
 
 
 def plan_seconds(model, problem, candidates: int, repeats: int) -> dict:
-    """Per optimiser: the best and median seconds of ``repeats`` plans (seed 0 each, so the
-    same candidates), candidates evaluated and the plan's cost."""
+    """Per optimiser: the best and median seconds of ``repeats`` plans, candidates evaluated
+    and the first plan's cost. Seeds 0, 1, ...: each plan draws new candidates, so new graph
+    shapes, as plans in a run do (a repeated seed would find every kernel already built)."""
     row = {}
     for optimiser in OPTIMISERS:
         budget = Budget(samples=candidates, iterations=5, time_limit_s=600)
-        results = [plan(model, problem, optimiser=optimiser, budget=budget, seed=0) for _ in range(repeats)]
+        results = [
+            plan(model, problem, optimiser=optimiser, budget=budget, seed=seed) for seed in range(repeats)
+        ]
         seconds = [result.plan_time_s for result in results]
         row[f"{optimiser}_s_per_plan"] = min(seconds)
         row[f"{optimiser}_s_per_plan_median"] = float(np.median(seconds))

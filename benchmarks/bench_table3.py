@@ -30,6 +30,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from executive.bench_control import decisions_text  # noqa: E402
+
 CELLS = {"shelf_035": 20, "shelf_018": 20, **{f"setup_{s}": 10 for s in "abcdef"}}
 ORACLE_CELLS = {"shelf_035": 5}
 METHODS = ("ours", "heuristic", "ours_2skill", "robocraft", "oracle")
@@ -100,8 +104,9 @@ def run_shard(shard: dict, out_dir: Path, executable: str) -> dict:
 def markdown(rows: dict) -> str:
     """One table: cell, method, skills, trials, success, item stowed, metrics, plan time."""
     lines = [
-        "| cell | method | trials | success | item stowed | MSE mm^2 | EMD mm | CD mm | plan s per skill |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| cell | method | trials | success | item stowed | MSE mm^2 | EMD mm | CD mm | plan s per skill "
+        "| plans: what became of the heuristic |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     order = {cell: i for i, cell in enumerate(CELLS)}
     methods = {m: i for i, m in enumerate(("ours", "ours (2 skills)", "robocraft", "heuristic", "oracle"))}
@@ -112,7 +117,8 @@ def markdown(rows: dict) -> str:
         lines.append(
             f"| {row['cell']} | {row['method']} | {row['trials']} | {success}/{row['trials']} | "
             f"{stowed}/{row['trials']} | {row['mse_mm2']['mean']:.0f} ± {row['mse_mm2']['std']:.0f} | "
-            f"{row['emd_mm']['mean']:.1f} | {row['cd_mm']['mean']:.1f} | {plan} |"
+            f"{row['emd_mm']['mean']:.1f} | {row['cd_mm']['mean']:.1f} | {plan} | "
+            f"{decisions_text(row.get('decisions', {})) or '-'} |"
         )
     return "\n".join(lines)
 

@@ -47,6 +47,19 @@ class TrialResult:
     cd_mm: float
     plan_time_s: dict[str, float] = field(default_factory=dict)
     statuses: dict[str, str] = field(default_factory=dict)
+    decisions: dict[str, str] = field(default_factory=dict)  # per skill, see plan_decision
+
+
+DECISIONS = ("planned", "kept", "vetoed", "heuristic", "oracle")
+
+
+def plan_decision(plan) -> str:
+    """What a plan did with the heuristic prior: ``planned`` (its best candidate replaced
+    it, or there was no prior), ``kept`` (the model predicted nothing better by its trust
+    margin) or ``vetoed`` (the second opinion refused the replacement)."""
+    if plan.vetoed:
+        return "vetoed"
+    return "kept" if plan.kept_prior else "planned"
 
 
 def demonstration_for(skills: tuple[str, ...]):
@@ -166,6 +179,7 @@ def run_control(
                         started = time.perf_counter()
                         if method == "heuristic":
                             parameters = skills.heuristic(skill)
+                            trial.decisions[skill] = "heuristic"
                         elif method == "oracle":
                             parameters = _oracle_parameters(
                                 sim,
@@ -179,9 +193,11 @@ def run_control(
                                 prior=prior,
                             )
                             skills = cell_skills(SimRobot(sim))
+                            trial.decisions[skill] = "oracle"
                         else:
                             plan, _ = planner.plan(skill, scene, scale=budget_scale, seed=seed, prior=prior)
                             parameters = plan.parameters
+                            trial.decisions[skill] = plan_decision(plan)
                         trial.plan_time_s[skill] = round(time.perf_counter() - started, 3)
                         outcome = skills.execute(skill, parameters)
                         trial.statuses[skill] = outcome.state.value
@@ -201,7 +217,7 @@ def run_control(
                         f"{cell.config.cell_id} {method} seed {seed}: "
                         f"{'SUCCESS' if trial.success else ('item stowed' if trial.item_stowed else 'failed')} "
                         f"MSE {trial.mse_mm2:.0f} mm^2, plan {sum(trial.plan_time_s.values()):.1f} s "
-                        f"{trial.statuses}"
+                        f"{trial.statuses} {trial.decisions}"
                     )
         finally:
             sim.close()
@@ -209,7 +225,8 @@ def run_control(
 
 
 def summarise(results: list[TrialResult]) -> dict[str, dict[str, Any]]:
-    """Per ``cell/method``: success rate, item-stowed rate, metric mean and std, plan time per skill."""
+    """Per ``cell/method``: success rate, item-stowed rate, metric mean and std, plan time per
+    skill, and per skill how many plans ended in each decision (:func:`plan_decision`)."""
     table: dict[str, dict[str, Any]] = {}
     for key in dict.fromkeys((r.cell, r.method) for r in results):
         rows = [r for r in results if (r.cell, r.method) == key]
@@ -232,22 +249,40 @@ def summarise(results: list[TrialResult]) -> dict[str, dict[str, Any]]:
                 skill: float(np.mean([r.plan_time_s[skill] for r in rows if skill in r.plan_time_s]))
                 for skill in skills
             },
+            "decisions": {
+                skill: {
+                    decision: sum(r.decisions.get(skill) == decision for r in rows)
+                    for decision in DECISIONS
+                    if any(r.decisions.get(skill) == decision for r in rows)
+                }
+                for skill in skills
+            },
             "seeds": [r.seed for r in rows],
         }
     return table
 
 
+def decisions_text(decisions: dict[str, dict[str, int]]) -> str:
+    """``sweep 3 planned / 16 kept / 1 vetoed, push ...`` (only the decisions that occurred)."""
+    return ", ".join(
+        f"{skill} " + " / ".join(f"{count} {decision}" for decision, count in counts.items())
+        for skill, counts in decisions.items()
+    )
+
+
 def markdown(table: dict[str, dict[str, Any]]) -> str:
     """The summary as a markdown table (the paper's Table 3 layout)."""
     lines = [
-        "| cell | method | trials | success | item stowed | MSE mm^2 | EMD mm | CD mm | plan s per skill |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| cell | method | trials | success | item stowed | MSE mm^2 | EMD mm | CD mm | plan s per skill "
+        "| plans: what became of the heuristic |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in table.values():
         plan = ", ".join(f"{skill} {seconds:.1f}" for skill, seconds in row["plan_time_s"].items())
         lines.append(
             f"| {row['cell']} | {row['method']} | {row['trials']} | {row['success_rate']:.2f} | "
             f"{row['item_stowed_rate']:.2f} | {row['mse_mm2']['mean']:.0f} ± {row['mse_mm2']['std']:.0f} | "
-            f"{row['emd_mm']['mean']:.1f} | {row['cd_mm']['mean']:.1f} | {plan} |"
+            f"{row['emd_mm']['mean']:.1f} | {row['cd_mm']['mean']:.1f} | {plan} | "
+            f"{decisions_text(row.get('decisions', {}))} |"
         )
     return "\n".join(lines)
