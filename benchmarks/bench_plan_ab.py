@@ -1,14 +1,20 @@
 """A/B of planning speed between checkpoints of one skill, in one process.
 
-Alternates CEM plans of 1,000 candidates (5 x 200, no prior) between the checkpoints, each
+Alternates plans of 1,000 candidates (CEM by default: 5 x 200, no prior) between the checkpoints, each
 loaded as the executive plans (:func:`models.training.load_planning_model`), on shelf_035
 seed 0 (transport after the heuristic push); prints each one's median and its speed against
 the first. Alternating in one process keeps the ratios meaningful on a shared, noisy
 machine, where the same plan's absolute time varies by a third between runs.
 
+``--reference`` also runs each checkpoint on the reference message passing (every edge of
+the last round, one operator per step: :func:`bench_planning.reference_path`), so one run
+gives the speed-up of the fused path. ``--optimiser`` picks another optimiser. Repeat r
+plans with seed r: fresh candidates, so fresh graph shapes, as in a run.
+
 Usage::
 
     python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
+        [--reference] [--optimiser cem|random_shooting|gradient_descent]
 """
 
 from __future__ import annotations
@@ -23,13 +29,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_planning import reference_path  # noqa: E402
+
 from executive.backends.sim.cell import SimCell  # noqa: E402
 from executive.backends.sim.robot import SimRobot  # noqa: E402
 from executive.config.loading import load_cell  # noqa: E402
 from executive.demonstrations import load_demonstration  # noqa: E402
 from executive.skill_planning import SkillPlanner  # noqa: E402
 from executive.skill_runner import CellSkills  # noqa: E402
-from models.optimisers import Budget  # noqa: E402
+from models.optimisers import OPTIMISERS, Budget  # noqa: E402
 from models.planner import plan  # noqa: E402
 from models.training import load_planning_model  # noqa: E402
 
@@ -41,6 +49,8 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--cell", default="cell_configs/shelf_035.yaml")
+    parser.add_argument("--reference", action="store_true", help="also each checkpoint on the reference path")
+    parser.add_argument("--optimiser", default="cem", choices=OPTIMISERS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     cell = load_cell(args.cell)
@@ -50,7 +60,15 @@ def main() -> int:
         if args.skill == "transport":
             skills.execute("push", skills.heuristic("push"))
         scene = sim.state()
+        names = [path.name for path in args.checkpoints]
         models = [load_planning_model(path) for path in args.checkpoints]
+        if args.reference:
+            names = [f"{name} ({path})" for name in names for path in ("shipped", "reference")]
+            models = [
+                network
+                for path in args.checkpoints
+                for network in (load_planning_model(path), reference_path(load_planning_model(path)))
+            ]
         problems = [
             SkillPlanner(cell, skills, demonstration, {args.skill: model}).problem(args.skill, scene).problem
             for model in models
@@ -62,19 +80,19 @@ def main() -> int:
             plan(
                 model,
                 problem,
-                optimiser="cem",
+                optimiser=args.optimiser,
                 budget=Budget(samples=1000, iterations=5, time_limit_s=600),
                 seed=repeat,
             )
             times[index].append(time.perf_counter() - started)
             print(
-                f"repeat {repeat + 1}/{args.repeats} {args.checkpoints[index].name}: {times[index][-1]:.2f} s",
+                f"repeat {repeat + 1}/{args.repeats} {names[index]}: {times[index][-1]:.2f} s",
                 flush=True,
             )
     base = statistics.median(times[0])
-    for path, runs in zip(args.checkpoints, times):
+    for name, runs in zip(names, times):
         median = statistics.median(runs)
-        print(f"{path}: median {median:.2f} s per CEM plan of 1000 ({', '.join(f'{t:.2f}' for t in runs)}), "
+        print(f"{name}: median {median:.2f} s per {args.optimiser} plan of 1000 ({', '.join(f'{t:.2f}' for t in runs)}), "
               f"{base / median:.2f}x the first")  # fmt: skip
     return 0
 
