@@ -69,7 +69,7 @@ planner:
   optimizer: random_shooting
   samples: 1000
   iterations: 1
-  time_limit_s: 10.0  # a cap: 1,000 candidates take 2-4 s eager, under 2 s with model.compile (benchmarks/bench_planning.py)
+  time_limit_s: 10.0  # a cap: 1,000 candidates take 1.7-2.5 s (sweep, push), 2.7-4.2 s (transport) on 2 cores (benchmarks/bench_planning.py)
 model:
   kind: ours
   second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)

@@ -32,6 +32,8 @@ gradient the reference path runs, so training is unchanged.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 from torch import nn
 
@@ -132,10 +134,14 @@ class MessagePassingNetwork(nn.Module):
 
     def compile_propagation(self) -> None:
         """``torch.compile`` :meth:`propagate` for this instance (dynamic shapes: any batch and
-        edge count). Inference only (planning): 1.1-1.7x faster after a one-time compile of
-        5-30 s on first use (less when inductor's on-disk cache is warm; a plan's first new
-        batch shapes recompile once); results agree with the eager path to bf16 rounding."""
-        self.propagate = torch.compile(self.propagate, dynamic=True)
+        edge count). Inference only (planning). Inductor compiles the reference path and does
+        its own fusion (it cannot lower the fused path's oneDNN calls); a one-time compile of
+        5-30 s on first use, and a plan's first new batch shapes recompile once. Measured
+        against the reference path before the fused one existed: 1.1-1.7x; against the fused
+        path it has not been measured."""
+        self.propagate = torch.compile(
+            functools.partial(type(self).propagate, self, fused=False), dynamic=True
+        )
 
     def propagate(
         self,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from models.batched_rollout import rollout_candidates, shared_prefix_length
@@ -87,3 +88,19 @@ def test_a_gradient_through_several_candidates_reaches_each_of_them():
     rollout_candidates(model, scene, positions, quaternions, layouts, bfloat16=False).sum().backward()
     per_candidate = positions.grad.abs().sum((1, 2))
     assert bool((per_candidate > 0).all()), per_candidate  # not all routed to the first candidate
+
+
+@pytest.mark.slow
+def test_a_compiled_planning_model_rolls_out_what_the_eager_one_does():
+    """``model.compile`` (inductor compiles the reference message passing): a 30-60 s compile."""
+    generator = torch.Generator().manual_seed(2)
+    scene, model = _scene(generator), _model().to(torch.bfloat16)
+    layouts = torch.rand(6, GRIPPER, 3, generator=generator) * 0.02
+    positions, quaternions = _key_poses(generator, 7, 0, 5)
+    with torch.no_grad():
+        eager = rollout_candidates(model, scene, positions, quaternions, layouts, chunk=3)
+        model.compile_propagation()
+        compiled = rollout_candidates(model, scene, positions, quaternions, layouts, chunk=3)
+    moved = (eager - scene.object_particles).abs().amax()
+    assert moved > 1e-4
+    assert (compiled - eager).abs().max() < 0.05 * moved  # bfloat16 rounding, fused differently
