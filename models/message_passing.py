@@ -18,8 +18,7 @@ what a plan's time goes into (they are memory-bound on these CPUs):
 - each node's incoming sum is one ``embedding_bag`` over the edges sorted by receiver, not
   ``index_add_`` (measured 4-5x faster here for bfloat16; it accumulates in float32);
 - a linear layer and the ReLU or residual add after it are one oneDNN call
-  (``torch.ops.mkldnn._linear_pointwise``, the kernels inductor itself emits on CPU).
-
+  (``torch.ops.mkldnn._linear_pointwise``, the kernels inductor itself emits on CPU);
 - the edge tensors are padded to one of a few row counts (:func:`padded_rows`): oneDNN
   builds a kernel ("primitive") for every new matrix shape, measured here at 0.8-1 ms a call
   against 0.05-1 ms for the product itself, and every graph has a different edge count, so

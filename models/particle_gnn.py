@@ -135,7 +135,7 @@ class ParticleGNN(MessagePassingNetwork):
             predict_gripper: Also predict the gripper particles (the auxiliary loss's
                 target). False (planning) skips the last round's object-to-gripper edges,
                 whose messages reach only the gripper: the objects are exactly the same,
-                and a quarter of the last round's edges are saved.
+                and 5-25 % of the last round's edges are saved.
 
         Returns:
             (objects, gripper): predicted next positions, shapes (B, M, P, 3) and (B, G, 3)
