@@ -47,19 +47,11 @@ class TrialResult:
     cd_mm: float
     plan_time_s: dict[str, float] = field(default_factory=dict)
     statuses: dict[str, str] = field(default_factory=dict)
-    decisions: dict[str, str] = field(default_factory=dict)  # per skill, see plan_decision
+    decisions: dict[str, str] = field(default_factory=dict)  # per skill: a Plan.decision, or the method
 
 
+# A plan's decision (models.planner.Plan.decision), or the method that chose without planning.
 DECISIONS = ("planned", "kept", "vetoed", "heuristic", "oracle")
-
-
-def plan_decision(plan) -> str:
-    """What a plan did with the heuristic prior: ``planned`` (its best candidate replaced
-    it, or there was no prior), ``kept`` (the model predicted nothing better by its trust
-    margin) or ``vetoed`` (the second opinion refused the replacement)."""
-    if plan.vetoed:
-        return "vetoed"
-    return "kept" if plan.kept_prior else "planned"
 
 
 def demonstration_for(skills: tuple[str, ...]):
@@ -197,7 +189,7 @@ def run_control(
                         else:
                             plan, _ = planner.plan(skill, scene, scale=budget_scale, seed=seed, prior=prior)
                             parameters = plan.parameters
-                            trial.decisions[skill] = plan_decision(plan)
+                            trial.decisions[skill] = plan.decision
                         trial.plan_time_s[skill] = round(time.perf_counter() - started, 3)
                         outcome = skills.execute(skill, parameters)
                         trial.statuses[skill] = outcome.state.value
@@ -226,7 +218,7 @@ def run_control(
 
 def summarise(results: list[TrialResult]) -> dict[str, dict[str, Any]]:
     """Per ``cell/method``: success rate, item-stowed rate, metric mean and std, plan time per
-    skill, and per skill how many plans ended in each decision (:func:`plan_decision`)."""
+    skill, and per skill how many plans ended in each decision (:data:`DECISIONS`)."""
     table: dict[str, dict[str, Any]] = {}
     for key in dict.fromkeys((r.cell, r.method) for r in results):
         rows = [r for r in results if (r.cell, r.method) == key]

@@ -110,6 +110,15 @@ class Plan:
     second_opinion_gain: float | None = None
     vetoed: bool = False
 
+    @property
+    def decision(self) -> str:
+        """What the plan did with its prior: ``planned`` (its best candidate replaced it, or
+        there was no prior), ``kept`` (no candidate predicted better by the trust margin) or
+        ``vetoed`` (the second opinion refused the replacement; the prior was kept)."""
+        if self.vetoed:
+            return "vetoed"
+        return "kept" if self.kept_prior else "planned"
+
 
 def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
     """RMS distance (mm) of the goal-pose objects' particles (M, P, 3) to their goal."""

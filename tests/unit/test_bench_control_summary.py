@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from executive.bench_control import TrialResult, markdown, plan_decision, summarise
+from executive.bench_control import TrialResult, markdown, summarise
 from models.planner import Plan
 
 
@@ -24,10 +24,10 @@ def _plan(*, kept_prior: bool = False, vetoed: bool = False) -> Plan:
 
 
 def test_a_plan_is_planned_kept_or_vetoed():
-    assert plan_decision(_plan()) == "planned"
-    assert plan_decision(_plan(kept_prior=True)) == "kept"
+    assert _plan().decision == "planned"
+    assert _plan(kept_prior=True).decision == "kept"
     # A veto keeps the prior too; it is reported as the veto.
-    assert plan_decision(_plan(kept_prior=True, vetoed=True)) == "vetoed"
+    assert _plan(kept_prior=True, vetoed=True).decision == "vetoed"
 
 
 def test_the_summary_counts_each_skills_decisions_and_the_table_shows_them():
