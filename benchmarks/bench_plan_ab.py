@@ -39,6 +39,7 @@ from executive.skill_planning import SkillPlanner  # noqa: E402
 from executive.skill_runner import CellSkills  # noqa: E402
 from models.optimisers import OPTIMISERS, Budget  # noqa: E402
 from models.planner import plan  # noqa: E402
+from models.rollout_pool import RolloutPool  # noqa: E402
 from models.training import load_planning_model  # noqa: E402
 
 
@@ -51,7 +52,11 @@ def main() -> int:
     parser.add_argument("--cell", default="cell_configs/shelf_035.yaml")
     parser.add_argument("--reference", action="store_true", help="also each checkpoint on the reference path")
     parser.add_argument("--optimiser", default="cem", choices=OPTIMISERS)
+    parser.add_argument(
+        "--workers", type=int, default=0, help="also each checkpoint on a rollout pool of this many processes"
+    )
     args = parser.parse_args()
+    pool = RolloutPool(args.workers) if args.workers else None
     torch.set_num_threads(args.threads)
     cell = load_cell(args.cell)
     demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
@@ -73,6 +78,11 @@ def main() -> int:
             SkillPlanner(cell, skills, demonstration, {args.skill: model}).problem(args.skill, scene).problem
             for model in models
         ]
+    pools: list[RolloutPool | None] = [None] * len(models)
+    if pool is not None:
+        names += [f"{name} ({args.workers} workers)" for name in names]
+        models, problems, pools = models * 2, problems * 2, pools + [pool] * len(models)
+        pool.wait_ready()
     times: list[list[float]] = [[] for _ in models]
     for repeat in range(args.repeats):
         for index, (model, problem) in enumerate(zip(models, problems)):
@@ -83,6 +93,7 @@ def main() -> int:
                 optimiser=args.optimiser,
                 budget=Budget(samples=1000, iterations=5, time_limit_s=600),
                 seed=repeat,
+                pool=pools[index],
             )
             times[index].append(time.perf_counter() - started)
             print(
@@ -94,6 +105,8 @@ def main() -> int:
         median = statistics.median(runs)
         print(f"{name}: median {median:.2f} s per {args.optimiser} plan of 1000 ({', '.join(f'{t:.2f}' for t in runs)}), "
               f"{base / median:.2f}x the first")  # fmt: skip
+    if pool is not None:
+        pool.close()
     return 0
 
 

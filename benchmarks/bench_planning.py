@@ -16,9 +16,13 @@ machine is shared and noisy:
   median of ``--plan-repeats`` plans (seeds 0, 1, ...: fresh candidates each): eager on the ``reference`` path (every edge of the last
   round, no fused kernels: the fifth session's starting point), eager on today's path (the
   fused no-gradient message passing of :mod:`models.message_passing`, the last round's
-  object-to-gripper edges skipped), and (with ``--compile``) compiled, after one untimed
+  object-to-gripper edges skipped), today's path on a rollout pool of ``--workers`` processes
+  (:mod:`models.rollout_pool`, one core each; 0 skips it), and (with ``--compile``) compiled, after one untimed
   warm-up plan (the first compiled plan recompiles for its batch shapes). NB: gradient descent
-  records a gradient, so it runs the reference message passing on every path.
+  records a gradient, so it runs the reference message passing on every path, and in the
+  planning process on the pool path. NB: every path's plans keep a shared prefix's outcome
+  across their batches (:func:`models.batched_rollout.rollout_candidates`' ``prefix_cache``;
+  transport only); the fifth session's reference plans rolled it again for every batch.
 - ``--kinds``: several checkpoint kinds in the same run (e.g. ``ours,ours_full``: the shipped
   reduced model against the full one).
 - the simulator's cost per candidate: executing one candidate's skill in the simulated cell
@@ -27,8 +31,8 @@ machine is shared and noisy:
 Usage::
 
     python benchmarks/bench_planning.py [--skills sweep,push,transport] [--kinds ours,ours_full]
-        [--checkpoint-dir DIR] [--candidates 1000] [--plan-repeats 3] [--threads 2] [--compile]
-        [--json PATH]
+        [--checkpoint-dir DIR] [--candidates 1000] [--plan-repeats 3] [--threads 2] [--workers 2]
+        [--compile] [--json PATH]
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ from executive.skill_runner import CellSkills  # noqa: E402
 from models.batched_rollout import gripper_layouts_for, rollout_candidates  # noqa: E402
 from models.optimisers import OPTIMISERS, Budget  # noqa: E402
 from models.planner import plan  # noqa: E402
+from models.rollout_pool import RolloutPool  # noqa: E402
 from models.training import MAX_FIXTURES, MAX_OBJECTS, load_model, load_planning_model  # noqa: E402
 from models.transitions import collate  # noqa: E402
 from skills.rotations import rotate_vector  # noqa: E402
@@ -120,15 +125,17 @@ def batched_candidates_per_s(
     return count / best
 
 
-def plan_seconds(model, problem, candidates: int, repeats: int) -> dict:
+def plan_seconds(model, problem, candidates: int, repeats: int, pool=None) -> dict:
     """Per optimiser: the best and median seconds of ``repeats`` plans, candidates evaluated
     and the first plan's cost. Seeds 0, 1, ...: each plan draws new candidates, so new graph
-    shapes, as plans in a run do (a repeated seed would find every kernel already built)."""
+    shapes, as plans in a run do (a repeated seed would find every kernel already built).
+    ``pool``: score on that :class:`models.rollout_pool.RolloutPool`."""
     row = {}
     for optimiser in OPTIMISERS:
         budget = Budget(samples=candidates, iterations=5, time_limit_s=600)
         results = [
-            plan(model, problem, optimiser=optimiser, budget=budget, seed=seed) for seed in range(repeats)
+            plan(model, problem, optimiser=optimiser, budget=budget, seed=seed, pool=pool)
+            for seed in range(repeats)
         ]
         seconds = [result.plan_time_s for result in results]
         row[f"{optimiser}_s_per_plan"] = min(seconds)
@@ -159,9 +166,13 @@ def main() -> int:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--compile", action="store_true", help="also measure torch.compile'd message passing")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--workers", type=int, default=2, help="also plan on a rollout pool of this many processes (0: not)"
+    )
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    pool = RolloutPool(args.workers) if args.workers else None  # forked now, before the simulator
 
     cell = load_cell(args.cell)
     demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
@@ -209,13 +220,16 @@ def main() -> int:
             row["shared_prefix_bf16_candidates_per_s"] = batched_candidates_per_s(
                 planning, problem, args.candidates, bfloat16=True
             )
-            print(f"{tag} plans, eager, reference path then today's ...", flush=True)
-            for path, network in (("reference", reference), ("eager", planning)):
+            print(f"{tag} plans, eager, reference path then today's (then on the pool) ...", flush=True)
+            paths = [("reference", reference, None), ("eager", planning, None)]
+            if pool is not None:
+                paths.append(("pool", planning, pool))
+            for path, network, on_pool in paths:
                 row.update(
                     {
                         f"{path}_{key}": value
                         for key, value in plan_seconds(
-                            network, problem, args.candidates, args.plan_repeats
+                            network, problem, args.candidates, args.plan_repeats, on_pool
                         ).items()
                     }
                 )
@@ -263,6 +277,8 @@ def main() -> int:
             row["simulator_over_gnn_cost_ratio"] = row["simulator_s_per_candidate"] * fastest
             rows.append(row)
     sim.close()
+    if pool is not None:
+        pool.close()
 
     print()
     print(
@@ -285,13 +301,20 @@ def main() -> int:
             f"{row['simulator_s_per_candidate']:.2f} | {row['simulator_over_gnn_cost_ratio']:.0f} |"
         )
     print()
-    paths = ["reference", "eager"] + (["compiled"] if args.compile else [])
+    paths = (
+        ["reference", "eager"]
+        + (["pool"] if pool is not None else [])
+        + (["compiled"] if args.compile else [])
+    )
     print(
         f"seconds per plan of {args.candidates} candidates, best (median) of {args.plan_repeats}, "
         f"paths {' / '.join(paths)}:"
     )
-    print("| model | skill | random shooting | CEM | gradient descent | CEM speed-up over reference |")
-    print("|---|---|---|---|---|---|")
+    pool_header = f" | RS / CEM speed-up of {args.workers} workers over eager" if pool is not None else ""
+    print(
+        f"| model | skill | random shooting | CEM | gradient descent | CEM speed-up over reference{pool_header} |"
+    )
+    print("|---|---|---|---|---|---|" + ("---|" if pool is not None else ""))
     for row in rows:
         cells = []
         for optimiser in OPTIMISERS:
@@ -303,7 +326,13 @@ def main() -> int:
                 )
             )
         ratio = row["reference_cem_s_per_plan"] / row["eager_cem_s_per_plan"]
-        print(f"| {row['kind']} | {row['skill']} | {' | '.join(cells)} | {ratio:.2f}x |")
+        pooled = ""
+        if pool is not None:
+            pooled = " | " + " / ".join(
+                f"{row[f'eager_{o}_s_per_plan_median'] / row[f'pool_{o}_s_per_plan_median']:.2f}x"
+                for o in ("random_shooting", "cem")
+            )
+        print(f"| {row['kind']} | {row['skill']} | {' | '.join(cells)} | {ratio:.2f}x{pooled} |")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return 0

@@ -52,7 +52,8 @@ def shards(cells: list[str], methods: list[str], scale: float, second_opinion: s
             continue
         table = ORACLE_CELLS if method == "oracle" else CELLS
         trials = max(1, round(table[cell] * scale))
-        arguments = [f"cell_configs/{cell}.yaml", "--trials", str(trials)]
+        # One thread per shard, shards side by side: no rollout workers on top.
+        arguments = [f"cell_configs/{cell}.yaml", "--trials", str(trials), "--workers", "0"]
         if method == "ours_2skill":
             arguments += ["--methods", "ours", "--skills", "push,transport"]
         else:

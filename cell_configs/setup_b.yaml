@@ -71,6 +71,7 @@ planner:
   samples: 1000
   iterations: 1
   time_limit_s: 10.0  # a cap: 1,000 candidates take 1.7-2.5 s (sweep, push), 2.7-4.2 s (transport) on 2 cores (benchmarks/bench_planning.py)
+  workers: 2  # processes that score candidates, one core each: the same plans, faster (models/rollout_pool.py)
 model:
   kind: ours
   second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)

@@ -124,11 +124,14 @@ def run_control(
     budget_scale: float = 1.0,
     oracle_candidates: int = ORACLE_CANDIDATES,
     prior: str | None = None,
+    pool=None,
     progress=print,
 ) -> list[TrialResult]:
     """Runs every (cell, method, seed) chain; see the module docstring.
 
-    ``prior`` (``heuristic`` or ``none``) overrides each cell's planner prior.
+    ``prior`` (``heuristic`` or ``none``) overrides each cell's planner prior. ``pool``: a
+    :class:`models.rollout_pool.RolloutPool` that scores the planned methods' candidates
+    (the caller owns it; the same plans, faster).
     """
     from executive.backends.sim.cell import SimCell
     from executive.backends.sim.robot import SimRobot
@@ -158,7 +161,11 @@ def run_control(
                     skills = cell_skills(SimRobot(sim))
                     start = sim.state()
                     planner = SkillPlanner(
-                        cell, skills, demonstration, *models_by_kind.get(kind, models_by_kind["ours"])
+                        cell,
+                        skills,
+                        demonstration,
+                        *models_by_kind.get(kind, models_by_kind["ours"]),
+                        pool=pool,
                     )
                     final_goal = planner.problem(chain[-1], start)
                     trial = TrialResult(cell.config.cell_id, method, seed, False, False, 0.0, 0.0, 0.0)

@@ -486,6 +486,10 @@ def command_bench_control(args: argparse.Namespace) -> int:
             cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
         cells.append(cell)
     results = []
+    from executive.run_setup import start_pool
+
+    workers = args.workers if args.workers is not None else max(cell.config.planner.workers for cell in cells)
+    pool = start_pool(cells[0], workers) if any(method != "heuristic" for method in methods) else None
     try:
         for method in methods:
             trials = args.oracle_trials if method == "oracle" and args.oracle_trials else args.trials
@@ -498,11 +502,15 @@ def command_bench_control(args: argparse.Namespace) -> int:
                 budget_scale=args.budget_scale,
                 oracle_candidates=args.oracle_candidates,
                 prior=None if args.prior == "cell" else args.prior,
+                pool=pool,
                 progress=lambda line: print(line, flush=True),
             )
     except UnsupportedCellError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        if pool is not None:
+            pool.close()
     table = summarise(results)
     print(markdown(table))
     if args.json:
@@ -755,6 +763,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="cell",
         metavar="KIND",
         help="the cell's model.second_opinion (default 'cell'), 'none', or a checkpoint kind (ours_p16)",
+    )
+    control.add_argument(
+        "--workers",
+        type=_non_negative_int,
+        help="rollout worker processes for the planned methods (default: the cells' planner.workers; 0: none)",
     )
     control.add_argument("--json", type=Path)
     control.set_defaults(handler=command_bench_control)

@@ -4,6 +4,7 @@
 :func:`load_planner_parts` loads the demonstration and the per-skill dynamics models of a
 planned run (the shipped checkpoints of ``model.kind``, or ``model.checkpoints``;
 compiled with ``model.compile``), and
+:func:`start_pool` starts the worker processes of ``planner.workers``, and
 :func:`fill_goal_errors` writes each object's distance to the last planned step's goal into
 a run report. The run itself is the behavior tree's (:mod:`executive.tree.runner`).
 """
@@ -65,6 +66,15 @@ def load_planner_parts(cell: LoadedCell, kind: str | None = None):
             path = default_checkpoint(step.skill, config.model.second_opinion)
             second_opinions[step.skill] = _load(path, compile_propagation=False)  # 2 candidates a plan
     return demonstration, models, second_opinions
+
+
+def start_pool(cell: LoadedCell, workers: int | None = None):
+    """A :class:`models.rollout_pool.RolloutPool` of ``workers`` processes (default: the
+    cell's ``planner.workers``), or None for 0. The caller closes it."""
+    from models.rollout_pool import RolloutPool
+
+    workers = cell.config.planner.workers if workers is None else workers
+    return RolloutPool(workers) if workers > 0 else None
 
 
 def _load(path, compile_propagation: bool):

@@ -22,6 +22,7 @@ from executive.skill_runner import PRIMITIVES, CellSkills
 from models.optimisers import Budget, Prior
 from models.planner import Plan, PlanningProblem, SecondOpinion, goal_error_mm, plan
 from models.planning_scene import GoalParticles, goal_particles, planning_scene
+from models.rollout_pool import RolloutPool
 from models.training import load_model
 from skills.context import SkillContext
 from skills.goals import Demonstration, SkillGoal, goals_for
@@ -88,6 +89,8 @@ class SkillPlanner:
         models: Per skill, a loaded dynamics model.
         second_opinions: Per skill, a second model that must confirm a plan's gain over the
             heuristic (none by default).
+        pool: Worker processes that score the searches' candidates (:mod:`models.rollout_pool`;
+            owned by the caller, who closes it); None scores them in this process.
     """
 
     def __init__(
@@ -97,9 +100,11 @@ class SkillPlanner:
         demonstration: Demonstration,
         models: dict[str, torch.nn.Module],
         second_opinions: dict[str, torch.nn.Module] | None = None,
+        pool: RolloutPool | None = None,
     ):
         self.cell, self.skills, self.demonstration, self.models = cell, skills, demonstration, models
         self.second_opinions = second_opinions or {}
+        self.pool = pool
 
     @classmethod
     def with_checkpoints(
@@ -186,6 +191,7 @@ class SkillPlanner:
             seed=seed,
             prior=self.prior(parts, prior),
             second_opinion=self.second_opinion(parts, scene),
+            pool=self.pool,
         )
         return result, parts
 

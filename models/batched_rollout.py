@@ -48,6 +48,7 @@ def rollout_candidates(
     chunk: int = 128,
     bfloat16: bool = True,
     share_prefix: bool = True,
+    prefix_cache: dict | None = None,
 ) -> torch.Tensor:
     """Predicted object particles after all key poses, for each candidate.
 
@@ -62,6 +63,10 @@ def rollout_candidates(
             the graph and the rigid fits stay float32).
         share_prefix: Roll the key poses every candidate shares once (see the module
             docstring); False rolls every candidate through every key pose (the reference).
+        prefix_cache: A dict kept by the caller for one model and one scene (one plan): the
+            shared prefix's outcome is stored there by its key poses and reused by the
+            plan's later batches (the same batch-of-one rollout, so the same values; not
+            while a gradient is taken).
 
     Returns:
         (B, M, P, 3): the objects at the last key pose.
@@ -80,10 +85,21 @@ def rollout_candidates(
     quaternion = scene.gripper_quaternion_wxyz.to(dtype)[None]
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
         if prefix:
-            current, position, quaternion = _roll(
-                model, scene, current, position, quaternion,
-                positions_m[:1, :prefix], quaternions_wxyz[:1, :prefix], layouts[:prefix],
-            )  # fmt: skip
+            key = None
+            if prefix_cache is not None and not differentiable:
+                key = (
+                    positions_m[0, :prefix].numpy().tobytes(),
+                    quaternions_wxyz[0, :prefix].numpy().tobytes(),
+                )
+            if key is not None and key in prefix_cache:
+                current, position, quaternion = prefix_cache[key]
+            else:
+                current, position, quaternion = _roll(
+                    model, scene, current, position, quaternion,
+                    positions_m[:1, :prefix], quaternions_wxyz[:1, :prefix], layouts[:prefix],
+                )  # fmt: skip
+                if key is not None:
+                    prefix_cache[key] = (current, position, quaternion)
         if prefix == positions_m.shape[1]:
             return current.expand(positions_m.shape[0], -1, -1, -1)
         outputs = []

@@ -114,25 +114,45 @@ def random_candidates(
 
 
 def random_shooting(
-    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator, prior: Prior | None = None
+    cost: Cost,
+    dimension: int,
+    budget: Budget,
+    generator: torch.Generator,
+    prior: Prior | None = None,
+    *,
+    batches_per_call: int = 1,
 ) -> OptimiserResult:
-    """Uniform samples in the box (partly around ``prior``); the best one."""
+    """Uniform samples in the box (partly around ``prior``), in batches of 100; the best one.
+
+    ``batches_per_call``: score this many batches in one call of ``cost`` (a rollout pool
+    splits one call between its workers). The batches are drawn exactly as one by one, and
+    the best, the history (one entry per batch) and so the result are the same; only the
+    time limit is checked less often (between calls).
+    """
     started = time.perf_counter()
     best_u, best_cost, evaluated, history = None, float("inf"), 0, []
-    batch = max(1, min(budget.samples, 100))  # the time limit is checked between batches
+    batch = max(1, min(budget.samples, 100))  # the time limit is checked between calls
     while evaluated < budget.samples and (
         evaluated == 0 or time.perf_counter() - started < budget.time_limit_s
     ):
-        u = random_candidates(
-            min(batch, budget.samples - evaluated), dimension, generator, prior, first=evaluated == 0
-        )
+        batches, drawn = [], evaluated
+        for _ in range(max(1, batches_per_call)):
+            if drawn >= budget.samples:
+                break
+            batches.append(
+                random_candidates(
+                    min(batch, budget.samples - drawn), dimension, generator, prior, first=drawn == 0
+                )
+            )
+            drawn += len(batches[-1])
         with torch.no_grad():
-            costs = cost(u)
-        evaluated += len(u)
-        index = int(torch.argmin(costs))
-        if float(costs[index]) < best_cost:
-            best_u, best_cost = u[index], float(costs[index])
-        history.append(best_cost)
+            all_costs = cost(torch.cat(batches))
+        for u, costs in zip(batches, torch.split(all_costs, [len(b) for b in batches])):
+            evaluated += len(u)
+            index = int(torch.argmin(costs))
+            if float(costs[index]) < best_cost:
+                best_u, best_cost = u[index], float(costs[index])
+            history.append(best_cost)
     return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
 
 
@@ -218,8 +238,13 @@ def optimise(
     budget: Budget,
     generator: torch.Generator,
     prior: Prior | None = None,
+    *,
+    batches_per_call: int = 1,
 ) -> OptimiserResult:
     """Runs the named optimiser (one of :data:`OPTIMISERS`), optionally with a ``prior``.
+
+    ``batches_per_call``: random shooting scores that many of its batches per call (the
+    same result; see :func:`random_shooting`); the others' batches are their iterations.
 
     Raises:
         ValueError: Unknown name.
@@ -231,4 +256,6 @@ def optimise(
     }
     if name not in methods:
         raise ValueError(f"unknown optimiser {name!r} (expected one of {', '.join(OPTIMISERS)})")
+    if name == "random_shooting":
+        return random_shooting(cost, dimension, budget, generator, prior, batches_per_call=batches_per_call)
     return methods[name](cost, dimension, budget, generator, prior)

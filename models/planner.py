@@ -26,6 +26,7 @@ where two models disagree on which candidate is better, neither prediction is tr
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 
@@ -35,6 +36,7 @@ from models.batched_rollout import gripper_layouts_for, rollout_candidates
 from models.optimisers import Budget, Prior, optimise
 from models.planning_scene import GoalParticles, PlanningScene
 from models.rigid import fit_rigid_transform
+from models.rollout_pool import RolloutPool, RolloutPoolError
 from skills.context import SkillContext
 from skills.parameter_spaces import ParameterSpace
 from skills.primitive import Primitive
@@ -45,6 +47,8 @@ INSIDE_WEIGHT = 10.0
 COLLISION_WEIGHT_M2 = 0.01  # every approach pose fully inside something costs like 100 mm of error
 COLLISION_MARGIN_M = 0.004  # boxes shrunk by this much: grazing contact is not a collision
 UPRIGHT_WEIGHT_M2 = 0.01  # 1 - cos(10 deg) = 0.015 costs as much as 12 mm of position error
+
+LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -181,15 +185,27 @@ def collision_fraction(problem: PlanningProblem, positions_m, quaternions_wxyz, 
 
 
 def candidate_costs(
-    model: torch.nn.Module, problem: PlanningProblem, normalised: torch.Tensor
+    model: torch.nn.Module,
+    problem: PlanningProblem,
+    normalised: torch.Tensor,
+    prefix_cache: dict | None = None,
 ) -> torch.Tensor:
-    """Costs (B,) of normalised parameter candidates (B, D) (differentiable)."""
+    """Costs (B,) of normalised parameter candidates (B, D) (differentiable).
+
+    ``prefix_cache``: one dict per model and problem, kept across a plan's batches (see
+    :func:`models.batched_rollout.rollout_candidates`).
+    """
     physical = problem.space.to_physical(normalised.to(torch.float64))
     poses = problem.primitive.key_poses(problem.context, physical)
     labels = tuple(spec.label for spec in problem.primitive.specs)
     layouts = gripper_layouts_for(model, labels)
     predicted = rollout_candidates(
-        model, problem.scene, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+        model,
+        problem.scene,
+        poses.positions_in_world_m,
+        poses.quaternions_wxyz_in_world,
+        layouts,
+        prefix_cache=prefix_cache,
     )
     collisions = collision_fraction(
         problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
@@ -208,6 +224,24 @@ def predict(model: torch.nn.Module, problem: PlanningProblem, physical: dict[str
         )[0]
 
 
+def _scorer(model: torch.nn.Module, problem: PlanningProblem, pool: RolloutPool | None):
+    """The search's cost function: in ``pool``'s workers while no gradient is taken, else (or
+    once the pool has failed: a warning, and the plan goes on) in this process."""
+    if pool is not None and not pool.accepts(model):
+        pool = None
+    prefix_cache: dict = {}
+
+    def score(normalised: torch.Tensor) -> torch.Tensor:
+        if pool is not None and not pool.closed and not torch.is_grad_enabled():
+            try:
+                return pool.costs(model, problem, normalised)
+            except RolloutPoolError as error:
+                LOG.warning("%s; scoring in the planning process", error)
+        return candidate_costs(model, problem, normalised, prefix_cache)
+
+    return score
+
+
 def plan(
     model: torch.nn.Module,
     problem: PlanningProblem,
@@ -217,6 +251,7 @@ def plan(
     seed: int = 0,
     prior: Prior | None = None,
     second_opinion: SecondOpinion | None = None,
+    pool: RolloutPool | None = None,
 ) -> Plan:
     """Searches the skill's parameters whose predicted outcome best matches the goal.
 
@@ -225,17 +260,21 @@ def plan(
     prior's ``margin``: a model whose predictions are off by more than the gain it predicts
     cannot tell which of the two is better (``Plan.kept_prior``). ``second_opinion`` (with a
     prior only): the best candidate must also beat the prior by the second model's margin
-    in that model's prediction, or the prior is kept (``Plan.vetoed``).
+    in that model's prediction, or the prior is kept (``Plan.vetoed``). ``pool``: score the
+    search's batches in its worker processes (:mod:`models.rollout_pool`; the same costs bit
+    for bit, so the same plan); gradient descent's steps, which need the gradient, and the
+    few-candidate checks after the search stay in this process.
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
     result = optimise(
         optimiser,
-        lambda u: candidate_costs(model, problem, u),
+        _scorer(model, problem, pool),
         len(problem.space.names),
         budget,
         generator,
         prior,
+        batches_per_call=pool.workers if pool is not None and pool.accepts(model) else 1,
     )
     chosen, cost, kept_prior, prior_cost = result.parameters.detach(), result.cost, False, None
     if prior is not None:

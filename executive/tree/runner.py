@@ -24,7 +24,7 @@ from py_trees.common import Status
 
 from executive.config.loading import LoadedCell
 from executive.run_report import build_report, not_run_step
-from executive.run_setup import check_supported, fill_goal_errors, load_planner_parts
+from executive.run_setup import check_supported, fill_goal_errors, load_planner_parts, start_pool
 from executive.success_check import check_success
 from executive.tree import keys
 from executive.tree.compiler import Mode, compile_tree
@@ -114,6 +114,7 @@ def run_tree_trials(
     options = options or RunOptions()
     check_supported(cell)
     planned = None if options.heuristic else load_planner_parts(cell)
+    pool = start_pool(cell) if planned is not None else None  # starts while the simulator loads
     log = RunLog(options.log_path) if options.log_path else None
     video = None
     reports: list[dict[str, Any]] = []
@@ -147,7 +148,7 @@ def run_tree_trials(
                 from executive.skill_planning import SkillPlanner
                 from executive.skill_runner import CellSkills
 
-                planner = SkillPlanner(cell, CellSkills(cell, robot, perceive), *planned)
+                planner = SkillPlanner(cell, CellSkills(cell, robot, perceive), *planned, pool=pool)
             services: TreeServices = CellServices(
                 cell,
                 robot,
@@ -165,6 +166,8 @@ def run_tree_trials(
             if report["interrupted"] is not None:
                 break
     finally:
+        if pool is not None:
+            pool.close()
         if log is not None:
             log.close()
         if video is not None:

@@ -154,6 +154,7 @@ class CellServices:
             seed=seed,
             prior=prior,
             second_opinion=self.planner.second_opinion(parts, scene, settings=request.budget),
+            pool=self.planner.pool,
         )
         return PlannedParameters(
             skill=request.skill,

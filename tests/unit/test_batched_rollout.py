@@ -104,3 +104,31 @@ def test_a_compiled_planning_model_rolls_out_what_the_eager_one_does():
     moved = (eager - scene.object_particles).abs().amax()
     assert moved > 1e-4
     assert (compiled - eager).abs().max() < 0.05 * moved  # bfloat16 rounding, fused differently
+
+
+def test_a_prefix_cache_reuses_the_shared_prefix_across_batches_and_changes_nothing():
+    generator = torch.Generator().manual_seed(4)
+    scene, model = _scene(generator), _model()
+    layouts = torch.rand(6, GRIPPER, 3, generator=generator) * 0.02
+    positions, quaternions = _key_poses(generator, 8, 3, 5)
+    cache: dict = {}
+    with torch.no_grad():
+        for rows in (slice(0, 5), slice(5, 8)):  # two batches of one plan share one prefix
+            cached = rollout_candidates(
+                model, scene, positions[rows], quaternions[rows], layouts, bfloat16=False, prefix_cache=cache
+            )
+            fresh = rollout_candidates(
+                model, scene, positions[rows], quaternions[rows], layouts, bfloat16=False
+            )
+            assert torch.equal(cached, fresh)
+        assert len(cache) == 1
+        other_positions, other_quaternions = _key_poses(generator, 4, 3, 5)  # another prefix
+        rollout_candidates(
+            model, scene, other_positions, other_quaternions, layouts, bfloat16=False, prefix_cache=cache
+        )
+    assert len(cache) == 2
+    positions.requires_grad_(True)
+    rollout_candidates(
+        model, scene, positions[:1], quaternions[:1], layouts, bfloat16=False, prefix_cache=cache
+    )
+    assert len(cache) == 2  # never while a gradient is taken

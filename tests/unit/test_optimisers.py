@@ -81,3 +81,25 @@ def test_without_a_prior_the_draws_are_the_uniform_ones():
     a = random_candidates(50, 3, torch.Generator().manual_seed(4), None, first=True)
     b = torch.rand(50, 3, generator=torch.Generator().manual_seed(4), dtype=torch.float64) * 2 - 1
     assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "prior", [None, Prior(centre=torch.zeros(4, dtype=torch.float64), fraction=0.5, spread=0.2)]
+)
+def test_random_shooting_scores_several_batches_per_call_with_the_same_result(prior):
+    calls = []
+
+    def counted(u):
+        calls.append(len(u))
+        return quadratic(u)
+
+    budget = Budget(samples=550, iterations=1)
+    one = optimise("random_shooting", counted, 4, budget, torch.Generator().manual_seed(3), prior)
+    assert calls == [100] * 5 + [50]
+    calls.clear()
+    grouped = optimise(
+        "random_shooting", counted, 4, budget, torch.Generator().manual_seed(3), prior, batches_per_call=2
+    )
+    assert calls == [200, 200, 150]
+    assert torch.equal(grouped.parameters, one.parameters)
+    assert grouped.history == one.history and grouped.evaluated == one.evaluated == 550

@@ -1,0 +1,110 @@
+"""Rollout worker processes score candidates exactly as the planning process does.
+
+A real scene (shelf_035, seed 0) and the shipped planning models; two real worker
+processes. The pool is worth having only if it changes a plan's time and nothing else, so
+every comparison here is bit for bit (``torch.equal``), and a failing worker must leave the
+plan to go on in-process with the same result.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+import torch
+
+from executive.backends.sim.cell import SimCell
+from executive.backends.sim.robot import SimRobot
+from executive.bench_control import demonstration_for
+from executive.config.loading import load_cell
+from executive.skill_planning import SkillPlanner, default_checkpoint
+from executive.skill_runner import CellSkills
+from models.optimisers import Budget
+from models.planner import candidate_costs, plan
+from models.rollout_pool import RolloutPool, RolloutPoolError
+from models.training import load_planning_model
+
+CELL = "cell_configs/shelf_035.yaml"
+
+
+@pytest.fixture(scope="module")
+def problems():
+    """(model, problem) of push and of transport (whose first key poses every candidate shares)."""
+    cell = load_cell(CELL)
+    demonstration = demonstration_for(("sweep", "push", "transport"))
+    with SimCell(cell, 0) as sim:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        scene = sim.state()
+        out = {}
+        for skill in ("push", "transport"):
+            model = load_planning_model(default_checkpoint(skill, "ours"))
+            out[skill] = (
+                model,
+                SkillPlanner(cell, skills, demonstration, {skill: model}).problem(skill, scene).problem,
+            )
+    return out
+
+
+@pytest.fixture()
+def pool():
+    with RolloutPool(2) as pool:
+        yield pool
+
+
+def _candidates(problem, count: int, seed: int) -> torch.Tensor:
+    generator = torch.Generator().manual_seed(seed)
+    return torch.rand(count, len(problem.space.names), generator=generator, dtype=torch.float64) * 2 - 1
+
+
+def test_a_pool_scores_candidates_bit_for_bit_as_the_planning_process(problems, pool):
+    for seed, skill in enumerate(("push", "transport", "push")):  # back to a model the workers hold
+        model, problem = problems[skill]
+        for count in (37, 1):  # an odd split, and fewer candidates than workers
+            candidates = _candidates(problem, count, seed)
+            with torch.no_grad():
+                expected = candidate_costs(model, problem, candidates)
+            assert torch.equal(pool.costs(model, problem, candidates), expected), (skill, count)
+    assert pool.workers == 2 and not pool.closed
+
+
+@pytest.mark.parametrize("optimiser", ["cem", "random_shooting"])
+def test_a_plan_on_a_pool_is_the_plan_without_one(problems, pool, optimiser):
+    model, problem = problems["transport"]
+    budget = Budget(samples=120, iterations=3, time_limit_s=600)
+    alone = plan(model, problem, optimiser=optimiser, budget=budget, seed=5)
+    pooled = plan(model, problem, optimiser=optimiser, budget=budget, seed=5, pool=pool)
+    assert pooled.parameters == alone.parameters
+    assert pooled.history == alone.history and pooled.cost == alone.cost
+    assert torch.equal(pooled.predicted_particles, alone.predicted_particles)
+
+
+def test_a_dead_worker_closes_the_pool_and_the_plan_goes_on_in_process(problems, pool, caplog):
+    model, problem = problems["push"]
+    budget = Budget(samples=60, iterations=2, time_limit_s=600)
+    pool.wait_ready()
+    pool._processes[1].kill()  # as the kernel's OOM killer would
+    pool._processes[1].join()
+    with caplog.at_level(logging.WARNING, logger="models.planner"):
+        pooled = plan(model, problem, optimiser="cem", budget=budget, seed=2, pool=pool)
+    assert pool.closed and "rollout worker 1 exited" in pool.broken
+    assert any("rollout worker 1 exited" in record.getMessage() for record in caplog.records)
+    assert pooled.parameters == plan(model, problem, optimiser="cem", budget=budget, seed=2).parameters
+    with pytest.raises(RolloutPoolError, match="closed"):
+        pool.costs(model, problem, _candidates(problem, 4, 0))
+    assert not any(process.is_alive() for process in pool._processes)
+
+
+def test_a_worker_error_names_the_worker_and_the_error_and_closes_the_pool(problems, pool):
+    model, problem = problems["push"]
+    wrong_width = torch.zeros(4, len(problem.space.names) + 2, dtype=torch.float64)
+    with pytest.raises(RolloutPoolError, match=r"rollout worker 0 failed: \w+Error"):
+        pool.costs(model, problem, wrong_width)
+    assert pool.closed
+    assert not any(process.is_alive() for process in pool._processes)
+
+
+def test_a_compiled_model_stays_in_the_planning_process(problems):
+    model = load_planning_model(default_checkpoint("push", "ours"))
+    assert RolloutPool.accepts(model)
+    model.compile_propagation()  # compiles lazily: nothing runs here
+    assert not RolloutPool.accepts(model)
