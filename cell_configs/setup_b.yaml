@@ -70,7 +70,7 @@ planner:
   optimizer: random_shooting
   samples: 1000
   iterations: 1
-  time_limit_s: 10.0  # a cap: 1,000 candidates take 1.7-2.5 s (sweep, push), 2.7-4.2 s (transport) on 2 cores (benchmarks/bench_planning.py)
+  time_limit_s: 10.0  # a cap: 1,000 candidates take 1.4-1.9 s per skill on 2 cores with 2 workers (benchmarks/bench_planning.py)
   workers: 2  # processes that score candidates, one core each: the same plans, faster (models/rollout_pool.py)
 model:
   kind: ours
