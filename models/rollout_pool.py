@@ -3,16 +3,20 @@
 Why processes: a plan's rollouts are many small tensor operations, and torch's own threads
 split each operation between the cores, which scales poorly at these sizes (measured here:
 a transport plan on 2 threads took 0.88x the time of the same plan on 1). Two processes of
-one thread each, each scoring half of every batch, keep both cores busy on whole batches.
+one thread each, each scoring half of every batch, keep both cores busy on whole batches
+(measured 1.03-1.3x faster than 2 threads alternating in one process, up to 2x in
+``benchmarks/bench_planning.py``; the two processes slow each other by about a quarter,
+sharing caches and memory bandwidth).
 
 Results are bit-identical to scoring in the planning process: a candidate's rollout never
 depends on the other rows of its batch, on the batch's size or on the thread count (each
 graph is built from its own candidate's state; ``tests/unit/test_rollout_pool.py`` checks
 the costs bit for bit), so a pool changes a plan's time, never its outcome.
 
-Lifecycle: :class:`RolloutPool` starts its workers when it is made (``spawn``: a fresh
-interpreter each, which imports torch and the models once, about 2-4 s, while the caller
-goes on); :meth:`RolloutPool.costs` sends each worker a contiguous share of the batch and
+Lifecycle: :class:`RolloutPool` starts its workers when it is made (forked where that is
+safe, in milliseconds; else spawned, a fresh interpreter each that imports torch and the
+models once, about 2-4 s, while the caller goes on: :func:`_default_start_method`);
+:meth:`RolloutPool.costs` sends each worker a contiguous share of the batch and
 gathers the costs in order; :meth:`RolloutPool.close` (or leaving its ``with`` block, or
 the interpreter exiting) stops them. A model is sent to a worker once, the first time it
 is scored there, and is matched by identity afterwards: do not change a model's weights
