@@ -305,8 +305,12 @@ def load_planning_model(path: str | Path, *, compile_propagation: bool = False) 
     (:func:`models.batched_rollout.rollout_candidates`), which otherwise re-casts each
     float32 weight (and every sliced one) on every call; predictions are bit-identical and
     plans 5-15 % faster. Such a model must be run under bfloat16 autocast.
+
+    Its weights do not require a gradient: planning differentiates the cost with respect
+    to the candidates only (gradient descent), and autograd would otherwise also compute
+    every layer's weight gradient, a product as large as the layer's own, on every step.
     """
-    model = load_model(path).to(torch.bfloat16)
+    model = load_model(path).to(torch.bfloat16).requires_grad_(False)
     if compile_propagation:
         model.compile_propagation()
     return model
