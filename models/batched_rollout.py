@@ -11,9 +11,10 @@ rollout is differentiable with respect to the key poses (gradient-descent planni
 Key poses that do not depend on the parameters (transport's grasp and lift, the first 7 of
 its 14) are the same for every candidate: that shared prefix is rolled once for the whole
 batch and its outcome expanded, which is exact (each candidate's graph is built from its
-own state alone, so a batch row never depends on the others). Not while a gradient is
-taken through a batch of several candidates: equal values need not mean equal dependence on
-the parameters, and the shared rows' gradients would all flow to the first candidate.
+own state alone, so a batch row never depends on the others). While a gradient is taken,
+only the poses the primitive declares free of the parameters
+(:attr:`skills.primitive.Primitive.parameter_free_poses`) are shared, and rolled without a
+gradient: equal values alone need not mean equal (zero) dependence on the parameters.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def rollout_candidates(
     bfloat16: bool = True,
     share_prefix: bool = True,
     prefix_cache: dict | None = None,
+    parameter_free_poses: int = 0,
 ) -> torch.Tensor:
     """Predicted object particles after all key poses, for each candidate.
 
@@ -66,7 +68,10 @@ def rollout_candidates(
         prefix_cache: A dict kept by the caller for one model and one scene (one plan): the
             shared prefix's outcome is stored there by its key poses and reused by the
             plan's later batches (the same batch-of-one rollout, so the same values; not
-            while a gradient is taken).
+            while a gradient is taken through poses that depend on the parameters).
+        parameter_free_poses: How many leading key poses do not depend on the parameters
+            (:attr:`skills.primitive.Primitive.parameter_free_poses`): shared, without a
+            gradient, also while one is taken through the rest.
 
     Returns:
         (B, M, P, 3): the objects at the last key pose.
@@ -74,30 +79,29 @@ def rollout_candidates(
     if not bfloat16 and next(model.parameters()).dtype != torch.float32:
         raise ValueError("this model holds bfloat16 weights (a planning model): roll it with bfloat16=True")
     differentiable = torch.is_grad_enabled() and (positions_m.requires_grad or quaternions_wxyz.requires_grad)
-    prefix = (
-        0
-        if not share_prefix or (differentiable and positions_m.shape[0] > 1)
-        else shared_prefix_length(positions_m, quaternions_wxyz)
-    )
+    prefix = shared_prefix_length(positions_m, quaternions_wxyz) if share_prefix else 0
+    if differentiable:
+        # Only the poses known not to depend on the parameters: rolled without a gradient.
+        prefix = min(prefix, parameter_free_poses)
     dtype = torch.float32
     current = scene.object_particles[None]
     position = scene.gripper_position_m.to(dtype)[None]
     quaternion = scene.gripper_quaternion_wxyz.to(dtype)[None]
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
         if prefix:
+            prefix_positions = positions_m[:1, :prefix].detach()  # no gradient: see above
+            prefix_quaternions = quaternions_wxyz[:1, :prefix].detach()
             key = None
-            if prefix_cache is not None and not differentiable:
-                key = (
-                    positions_m[0, :prefix].numpy().tobytes(),
-                    quaternions_wxyz[0, :prefix].numpy().tobytes(),
-                )
+            if prefix_cache is not None:
+                key = (prefix_positions.numpy().tobytes(), prefix_quaternions.numpy().tobytes())
             if key is not None and key in prefix_cache:
                 current, position, quaternion = prefix_cache[key]
             else:
-                current, position, quaternion = _roll(
-                    model, scene, current, position, quaternion,
-                    positions_m[:1, :prefix], quaternions_wxyz[:1, :prefix], layouts[:prefix],
-                )  # fmt: skip
+                with torch.no_grad():
+                    current, position, quaternion = _roll(
+                        model, scene, current, position, quaternion,
+                        prefix_positions, prefix_quaternions, layouts[:prefix],
+                    )  # fmt: skip
                 if key is not None:
                     prefix_cache[key] = (current, position, quaternion)
         if prefix == positions_m.shape[1]:

@@ -206,6 +206,7 @@ def candidate_costs(
         poses.quaternions_wxyz_in_world,
         layouts,
         prefix_cache=prefix_cache,
+        parameter_free_poses=problem.primitive.parameter_free_poses,
     )
     collisions = collision_fraction(
         problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts

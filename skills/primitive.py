@@ -72,6 +72,10 @@ class Primitive(ABC):
     """How many leading key poses the gripper must reach without touching anything (the
     approach before the first intended contact); planners reject candidates whose gripper
     would already be inside an object or fixture there."""
+    parameter_free_poses: int = 0
+    """How many leading key poses do not depend on the parameters at all (transport's grasp
+    and lift): the same for every candidate, with zero gradient. Planners roll them once
+    per plan, also while differentiating through the rest (gradient descent)."""
 
     @abstractmethod
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:

@@ -53,6 +53,7 @@ class Transport(Primitive):
     name = "transport"
     phase_2_first_pose = PHASE_2_FIRST_POSE
     free_motion_poses = 3
+    parameter_free_poses = 7  # approach, pregrasp, grasp, close, lift, raise, turn: the item's pose only
     specs = (
         via("approach", GripperCommand.OPEN, max_speed_m_s=0.35, timeout_s=4.0),
         # NB: 0.07 rad, not the default 0.05: after some pushes the wrist settles ~2.9 deg off

@@ -132,3 +132,47 @@ def test_a_prefix_cache_reuses_the_shared_prefix_across_batches_and_changes_noth
         model, scene, positions[:1], quaternions[:1], layouts, bfloat16=False, prefix_cache=cache
     )
     assert len(cache) == 2  # never while a gradient is taken
+
+
+@pytest.mark.parametrize("same_parameters", [False, True])
+def test_poses_free_of_the_parameters_are_shared_under_a_gradient_with_the_same_values_and_gradient(
+    same_parameters,
+):
+    """With ``same_parameters`` every candidate's poses are equal, the dependent ones too:
+    only the declared count may be shared, or their gradient is lost."""
+    generator = torch.Generator().manual_seed(5)
+    scene, model = _scene(generator), _model()
+    layouts = torch.rand(6, GRIPPER, 3, generator=generator) * 0.02
+    fixed_positions, quaternions = _key_poses(generator, 6, 3, 5)
+    if same_parameters:
+        fixed_positions, quaternions = (
+            fixed_positions[:1].expand(6, -1, -1),
+            quaternions[:1].expand(6, -1, -1),
+        )
+    parameters = torch.rand(6, 1, 3, generator=generator, dtype=torch.float32) * 0.05
+    if same_parameters:
+        parameters = parameters[:1].expand(6, -1, -1).contiguous()
+
+    def rollout(free: int, cache=None):
+        leaf = parameters.clone().requires_grad_(True)
+        positions = torch.cat([fixed_positions[:, :3], fixed_positions[:, 3:] + leaf], dim=1)  # last 2 depend
+        out = rollout_candidates(
+            model,
+            scene,
+            positions,
+            quaternions,
+            layouts,
+            bfloat16=False,
+            parameter_free_poses=free,
+            prefix_cache=cache,
+        )
+        (out**2).sum().backward()
+        return out.detach(), leaf.grad
+
+    reference, reference_grad = rollout(0)
+    cache: dict = {}
+    for _ in range(2):  # the second from the cache
+        shared, shared_grad = rollout(3, cache)
+        assert torch.allclose(shared, reference, atol=1e-6)
+        assert torch.allclose(shared_grad, reference_grad, atol=1e-6, rtol=1e-5)
+    assert len(cache) == 1 and reference_grad.abs().sum() > 0

@@ -160,3 +160,31 @@ def test_normalised_round_trip():
     np.testing.assert_allclose(
         space.to_physical(torch.full((4,), -1.0, dtype=torch.float64)).numpy(), low.numpy()
     )
+
+
+@pytest.mark.parametrize("skill", ["sweep", "push", "transport"])
+def test_poses_declared_free_of_the_parameters_are(skill):
+    """Contract: ``parameter_free_poses`` leading key poses equal for any parameters, with
+    zero gradient (the planner shares them between candidates under a gradient)."""
+    primitive, space = PRIMITIVES[skill], SPACES[skill]
+    count = primitive.parameter_free_poses
+    assert 0 <= count <= len(primitive.specs)
+    generator = torch.Generator().manual_seed(0)
+    normalised = torch.rand(5, len(space.names), generator=generator, dtype=torch.float64) * 2 - 1
+    physical = space.to_physical(normalised).requires_grad_(True)
+    poses = primitive.key_poses(_context(), physical)
+    free = torch.cat(
+        [
+            poses.positions_in_world_m[:, :count].flatten(1),
+            poses.quaternions_wxyz_in_world[:, :count].flatten(1),
+        ],
+        1,
+    )
+    assert torch.equal(free, free[:1].expand_as(free))
+    if count:
+        weights = torch.rand(free.shape, generator=generator, dtype=torch.float64)
+        (gradient,) = torch.autograd.grad((free * weights).sum(), physical, allow_unused=True)
+        assert gradient is None or torch.equal(gradient, torch.zeros_like(gradient))
+    if count < len(primitive.specs):  # the next pose does depend on them
+        rest = poses.positions_in_world_m[:, count]
+        assert not torch.equal(rest, rest[:1].expand_as(rest))
