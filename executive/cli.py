@@ -65,7 +65,8 @@ def summarise(cell: LoadedCell) -> str:
         f"  planner     {config.planner.optimizer}, {config.planner.samples} samples, prior {config.planner.prior}, "
         f"trust margin {config.planner.trust_margin}, model {config.model.kind}"
         f"{' (compiled)' if config.model.compile else ''}"
-        f"{f', second opinion {config.model.second_opinion}' if config.model.second_opinion else ''}",
+        f"{f', second opinion {config.model.second_opinion}' if config.model.second_opinion else ''}"
+        f"{f', {config.planner.workers} rollout workers' if config.planner.workers else ''}",
         f"  perception  {config.perception.source}; seed {config.seed}",
     ]
     return "\n".join(lines)

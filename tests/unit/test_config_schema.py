@@ -453,6 +453,18 @@ BAD_CASES: list[tuple[str, Callable[[dict[str, Any]], None], str, str]] = [
         "less than or equal to 1",
     ),
     (
+        "planner_negative_workers",
+        _edits((("planner", "workers"), -1)),
+        "planner.workers",
+        "greater than or equal to 0",
+    ),
+    (
+        "planner_workers_not_a_count",
+        _edits((("planner", "workers"), 1.5)),
+        "planner.workers",
+        "integer",
+    ),
+    (
         "model_compile_not_a_bool",
         _edits((("model", "compile"), "sometimes")),
         "model.compile",
