@@ -32,7 +32,7 @@ Usage::
 
     python benchmarks/bench_planning.py [--skills sweep,push,transport] [--kinds ours,ours_full]
         [--checkpoint-dir DIR] [--candidates 1000] [--plan-repeats 3] [--threads 2] [--workers 2]
-        [--compile] [--json PATH]
+        [--compile] [--json PATH] [--figure PATH]
 """
 
 from __future__ import annotations
@@ -145,6 +145,44 @@ def plan_seconds(model, problem, candidates: int, repeats: int, pool=None) -> di
     return row
 
 
+def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: float = 2.0) -> None:
+    """A PNG bar chart: median seconds per plan, one group per skill and sampling optimiser,
+    one bar per code path, with the ``target_s`` line (drawn with Pillow, as
+    :mod:`models.figures`)."""
+    from PIL import Image, ImageDraw
+
+    colours = {
+        "reference": (170, 170, 170),
+        "eager": (80, 130, 210),
+        "pool": (40, 160, 90),
+        "compiled": (200, 120, 40),
+    }
+    groups = [(row, optimiser) for row in rows for optimiser in ("random_shooting", "cem")]
+    bar_px, gap_px, left_px, top_px, width_px = 14, 12, 190, 30, 720
+    height_px = top_px + len(groups) * (len(paths) * bar_px + gap_px) + 40
+    longest = max(row[f"{p}_{o}_s_per_plan_median"] for row, o in groups for p in paths)
+    scale = (width_px - left_px - 140) / max(longest, target_s * 1.1)  # room for the labels
+    image = Image.new("RGB", (width_px, height_px), "white")
+    draw = ImageDraw.Draw(image)
+    draw.text((10, 8), "median seconds per plan of 1,000 candidates (one run, fresh seeds)", fill="black")
+    target_x = left_px + target_s * scale
+    draw.line([target_x, top_px - 4, target_x, height_px - 30], fill=(220, 40, 40), width=2)
+    draw.text((target_x + 4, height_px - 26), f"{target_s:g} s target", fill=(220, 40, 40))
+    y = top_px
+    for row, optimiser in groups:
+        label = f"{row['kind']} {row['skill']}, {'RS' if optimiser == 'random_shooting' else 'CEM'}"
+        draw.text((10, y + bar_px * len(paths) / 2 - 6), label, fill="black")
+        for name in paths:
+            seconds = row[f"{name}_{optimiser}_s_per_plan_median"]
+            draw.rectangle(
+                [left_px, y, left_px + seconds * scale, y + bar_px - 2], fill=colours.get(name, "black")
+            )
+            draw.text((left_px + seconds * scale + 4, y), f"{seconds:.2f} s {name}", fill="black")
+            y += bar_px
+        y += gap_px
+    image.save(path)
+
+
 def reference_path(model: torch.nn.Module) -> torch.nn.Module:
     """``model`` run the way it was before the fused path: every edge in the last round and
     the reference message passing (same weights; the object outputs agree to bf16 rounding)."""
@@ -170,6 +208,7 @@ def main() -> int:
         "--workers", type=int, default=2, help="also plan on a rollout pool of this many processes (0: not)"
     )
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--figure", type=Path, help="a PNG of the median seconds per plan on each path")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     pool = RolloutPool(args.workers) if args.workers else None  # forked now, before the simulator
@@ -335,6 +374,9 @@ def main() -> int:
         print(f"| {row['kind']} | {row['skill']} | {' | '.join(cells)} | {ratio:.2f}x{pooled} |")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    if args.figure:
+        plan_time_figure(rows, paths, args.figure)
+        print(f"figure written to {args.figure}")
     return 0
 
 
