@@ -80,8 +80,9 @@ def rollout_candidates(
         raise ValueError("this model holds bfloat16 weights (a planning model): roll it with bfloat16=True")
     differentiable = torch.is_grad_enabled() and (positions_m.requires_grad or quaternions_wxyz.requires_grad)
     prefix = shared_prefix_length(positions_m, quaternions_wxyz) if share_prefix else 0
-    if differentiable:
-        # Only the poses known not to depend on the parameters: rolled without a gradient.
+    if differentiable or (prefix_cache is not None and parameter_free_poses):
+        # Only the poses known not to depend on the parameters: rolled without a gradient,
+        # and the part a plan's every batch shares (a batch of one "shares" all its poses).
         prefix = min(prefix, parameter_free_poses)
     dtype = torch.float32
     current = scene.object_particles[None]

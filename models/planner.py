@@ -214,33 +214,69 @@ def candidate_costs(
     return outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions
 
 
-def predict(model: torch.nn.Module, problem: PlanningProblem, physical: dict[str, float]) -> torch.Tensor:
-    """The model's predicted outcome (M, P, 3) of one physical parameter vector."""
+def predict(
+    model: torch.nn.Module,
+    problem: PlanningProblem,
+    physical: dict[str, float],
+    prefix_cache: dict | None = None,
+) -> torch.Tensor:
+    """The model's predicted outcome (M, P, 3) of one physical parameter vector
+    (``prefix_cache``: as in :func:`candidate_costs`)."""
     vector = torch.tensor([[physical[name] for name in problem.space.names]], dtype=torch.float64)
     poses = problem.primitive.key_poses(problem.context, vector)
     layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
     with torch.no_grad():
         return rollout_candidates(
-            model, problem.scene, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+            model,
+            problem.scene,
+            poses.positions_in_world_m,
+            poses.quaternions_wxyz_in_world,
+            layouts,
+            prefix_cache=prefix_cache,
+            parameter_free_poses=problem.primitive.parameter_free_poses,
         )[0]
 
 
-def _scorer(model: torch.nn.Module, problem: PlanningProblem, pool: RolloutPool | None):
+class _Scorer:
     """The search's cost function: in ``pool``'s workers while no gradient is taken, else (or
-    once the pool has failed: a warning, and the plan goes on) in this process."""
-    if pool is not None and not pool.accepts(model):
-        pool = None
-    prefix_cache: dict = {}
+    once the pool has failed: a warning, and the plan goes on) in this process.
 
-    def score(normalised: torch.Tensor) -> torch.Tensor:
+    ``watched`` (the prior's centre, normalised, float64): the optimisers score it as row 0 of
+    their first batch, and its cost there is kept (:attr:`watched_cost`), so the plan need not
+    score it again. Exact: a candidate's cost does not depend on the rest of its batch.
+    """
+
+    def __init__(self, model, problem: PlanningProblem, pool: RolloutPool | None, watched=None):
+        self.model, self.problem, self.watched = model, problem, watched
+        self.pool = pool if pool is not None and pool.accepts(model) else None
+        self.prefix_cache: dict = {}
+        self.watched_cost: float | None = None
+
+    def __call__(self, normalised: torch.Tensor) -> torch.Tensor:
+        costs = self._costs(normalised)
+        if self.watched_cost is None and self.watched is not None and len(normalised):
+            if torch.equal(normalised[0].detach(), self.watched):
+                self.watched_cost = float(costs[0].detach())
+        return costs
+
+    def predict(self, physical: dict[str, float]) -> torch.Tensor:
+        """:func:`predict` of ``physical``, in the pool's first worker if there is one (it
+        holds the plan's shared prefix and its kernels)."""
+        if self.pool is not None and not self.pool.closed:
+            try:
+                return self.pool.predict(self.model, self.problem, physical)
+            except RolloutPoolError as error:
+                LOG.warning("%s; predicting in the planning process", error)
+        return predict(self.model, self.problem, physical, self.prefix_cache)
+
+    def _costs(self, normalised: torch.Tensor) -> torch.Tensor:
+        pool = self.pool
         if pool is not None and not pool.closed and not torch.is_grad_enabled():
             try:
-                return pool.costs(model, problem, normalised)
+                return pool.costs(self.model, self.problem, normalised)
             except RolloutPoolError as error:
                 LOG.warning("%s; scoring in the planning process", error)
-        return candidate_costs(model, problem, normalised, prefix_cache)
-
-    return score
+        return candidate_costs(self.model, self.problem, normalised, self.prefix_cache)
 
 
 def plan(
@@ -268,19 +304,23 @@ def plan(
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
+    centre = None if prior is None else prior.centre.to(torch.float64)
+    score = _Scorer(model, problem, pool, watched=centre)
     result = optimise(
         optimiser,
-        _scorer(model, problem, pool),
+        score,
         len(problem.space.names),
         budget,
         generator,
         prior,
-        batches_per_call=pool.workers if pool is not None and pool.accepts(model) else 1,
+        batches_per_call=score.pool.workers if score.pool is not None else 1,
     )
     chosen, cost, kept_prior, prior_cost = result.parameters.detach(), result.cost, False, None
     if prior is not None:
-        with torch.no_grad():
-            prior_cost = float(candidate_costs(model, problem, prior.centre[None].to(torch.float64))[0])
+        prior_cost = score.watched_cost  # scored in the search's first batch
+        if prior_cost is None:  # a centre outside the box was clamped there
+            with torch.no_grad():
+                prior_cost = float(candidate_costs(model, problem, centre[None], score.prefix_cache)[0])
         if cost > prior_cost - prior.margin:
             chosen, cost, kept_prior = prior.centre, prior_cost, True
     second_opinion_gain, vetoed = None, False
@@ -293,7 +333,7 @@ def plan(
             chosen, cost, kept_prior, vetoed = prior.centre, prior_cost, True, True
     physical = problem.space.to_physical(chosen.to(torch.float64))
     parameters = {name: float(value) for name, value in zip(problem.space.names, physical)}
-    predicted = predict(model, problem, parameters)
+    predicted = score.predict(parameters)
     return Plan(
         parameters=parameters,
         cost=cost,

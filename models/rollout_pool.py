@@ -77,7 +77,7 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
         other.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(threads)
-    from models.planner import candidate_costs  # imported here so a worker pays it at start
+    from models.planner import candidate_costs, predict  # imported here: a worker pays it at start
 
     models: collections.OrderedDict[int, Any] = collections.OrderedDict()
     problems: collections.OrderedDict[int, Any] = collections.OrderedDict()
@@ -110,6 +110,14 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
                 with torch.no_grad():
                     costs = candidate_costs(models[model_token], problems[problem_token], normalised, cache)
                 connection.send(("costs", costs))
+            elif kind == "predict":
+                _, model_token, problem_token, physical = message
+                models.move_to_end(model_token)
+                problems.move_to_end(problem_token)
+                cache = prefix_caches.setdefault((model_token, problem_token), {})
+                connection.send(
+                    ("predict", predict(models[model_token], problems[problem_token], physical, cache))
+                )
             else:
                 connection.send(("error", f"unknown message {kind!r}"))
         except Exception as error:  # noqa: BLE001 - every failure goes back to the planner
@@ -233,21 +241,46 @@ class RolloutPool:
         shares = [share for share in torch.tensor_split(normalised.detach(), self.workers) if len(share)]
         payloads: dict[str, bytes] = {}
         for index, share in enumerate(shares):
-            for kind, token, value in (("model", model_token, model), ("problem", problem_token, problem)):
-                if token in self._sent[index]:
-                    self._sent[index].move_to_end(token)
-                    continue
-                if kind not in payloads:
-                    payloads[kind] = pickle.dumps(value)
-                self._send(index, (kind, token, payloads[kind]))
-                self._sent[index][token] = None
-                while len(self._sent[index]) > MAX_CACHED:  # what the worker still holds, roughly
-                    self._sent[index].popitem(last=False)
+            self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
             self._send(index, ("costs", model_token, problem_token, share))
         replies = []
         for index in range(len(shares)):
             replies.append(self._expect(index, "costs"))
         return torch.cat(replies)
+
+    def predict(self, model: torch.nn.Module, problem, physical: dict[str, float]) -> torch.Tensor:
+        """:func:`models.planner.predict` of one physical parameter vector, in the first
+        worker (which holds the plan's shared prefix); (M, P, 3), bit-identical.
+
+        Raises:
+            RolloutPoolError: As :meth:`costs`.
+        """
+        with self._lock:
+            if self.closed:
+                raise RolloutPoolError(
+                    f"the rollout pool is closed{f' ({self.broken})' if self.broken else ''}"
+                )
+            self.wait_ready()
+            model_token = self._token_of_model(model)
+            problem_token = self._token_of_problem(problem)
+            self._ensure_sent(0, model, model_token, problem, problem_token, {})
+            self._send(0, ("predict", model_token, problem_token, dict(physical)))
+            return self._expect(0, "predict")
+
+    def _ensure_sent(
+        self, index: int, model, model_token: int, problem, problem_token: int, payloads: dict
+    ) -> None:
+        """Sends worker ``index`` the model and the problem unless it holds them."""
+        for kind, token, value in (("model", model_token, model), ("problem", problem_token, problem)):
+            if token in self._sent[index]:
+                self._sent[index].move_to_end(token)
+                continue
+            if kind not in payloads:
+                payloads[kind] = pickle.dumps(value)
+            self._send(index, (kind, token, payloads[kind]))
+            self._sent[index][token] = None
+            while len(self._sent[index]) > MAX_CACHED:  # what the worker still holds, roughly
+                self._sent[index].popitem(last=False)
 
     def _token_of_model(self, model) -> int:
         entry = self._model_tokens.get(id(model))

@@ -108,3 +108,28 @@ def test_a_compiled_model_stays_in_the_planning_process(problems):
     assert RolloutPool.accepts(model)
     model.compile_propagation()  # compiles lazily: nothing runs here
     assert not RolloutPool.accepts(model)
+
+
+@pytest.mark.parametrize("optimiser", ["random_shooting", "cem", "gradient_descent"])
+def test_a_plan_takes_its_priors_cost_from_the_first_batch_exactly(problems, pool, optimiser, monkeypatch):
+    import models.planner as planner_module
+    from models.optimisers import Prior
+
+    model, problem = problems["transport"]
+    centre = torch.tensor([0.2, -0.4, 0.1, 0.0], dtype=torch.float64)
+    prior = Prior(centre=centre, fraction=0.5, spread=0.15, margin=1.0)  # a huge margin: kept
+    budget = Budget(samples=64, iterations=2, starts=4, time_limit_s=600)
+    with torch.no_grad():
+        expected = float(candidate_costs(model, problem, centre[None])[0])
+    calls = []
+    real = planner_module.candidate_costs
+    monkeypatch.setattr(
+        planner_module, "candidate_costs", lambda *a, **k: calls.append(len(a[2])) or real(*a, **k)
+    )
+    on_pool = plan(model, problem, optimiser=optimiser, budget=budget, seed=1, prior=prior, pool=pool)
+    in_process = plan(model, problem, optimiser=optimiser, budget=budget, seed=1, prior=prior)
+    assert on_pool.prior_cost == in_process.prior_cost == expected
+    assert on_pool.kept_prior and on_pool.parameters == in_process.parameters
+    if optimiser != "gradient_descent":  # its Adam steps score in this process
+        assert calls.count(1) == 0  # the prior was never scored again on its own
+    assert torch.equal(on_pool.predicted_particles, in_process.predicted_particles)
