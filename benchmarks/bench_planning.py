@@ -23,6 +23,10 @@ machine is shared and noisy:
   planning process on the pool path. NB: every path's plans keep a shared prefix's outcome
   across their batches (:func:`models.batched_rollout.rollout_candidates`' ``prefix_cache``;
   transport only); the fifth session's reference plans rolled it again for every batch.
+- ``--prior heuristic``: every plan searches around the cell's heuristic prior, as the cells'
+  planner does (half the samples near it, where transport's item sits among the shelf
+  objects: more contact, more edges, slower plans); ``none`` (the default, as in the
+  sessions before) samples the bounds only.
 - ``--kinds``: several checkpoint kinds in the same run (e.g. ``ours,ours_full``: the shipped
   reduced model against the full one).
 - the simulator's cost per candidate: executing one candidate's skill in the simulated cell
@@ -32,7 +36,7 @@ Usage::
 
     python benchmarks/bench_planning.py [--skills sweep,push,transport] [--kinds ours,ours_full]
         [--checkpoint-dir DIR] [--candidates 1000] [--plan-repeats 3] [--threads 2] [--workers 2]
-        [--compile] [--json PATH] [--figure PATH]
+        [--compile] [--prior none|heuristic] [--json PATH] [--figure PATH]
 """
 
 from __future__ import annotations
@@ -125,16 +129,17 @@ def batched_candidates_per_s(
     return count / best
 
 
-def plan_seconds(model, problem, candidates: int, repeats: int, pool=None) -> dict:
+def plan_seconds(model, problem, candidates: int, repeats: int, pool=None, prior=None) -> dict:
     """Per optimiser: the best and median seconds of ``repeats`` plans, candidates evaluated
     and the first plan's cost. Seeds 0, 1, ...: each plan draws new candidates, so new graph
     shapes, as plans in a run do (a repeated seed would find every kernel already built).
-    ``pool``: score on that :class:`models.rollout_pool.RolloutPool`."""
+    ``pool``: score on that :class:`models.rollout_pool.RolloutPool`; ``prior``: search
+    around it (:class:`models.optimisers.Prior`), as the cells' planner does."""
     row = {}
     for optimiser in OPTIMISERS:
         budget = Budget(samples=candidates, iterations=5, time_limit_s=600)
         results = [
-            plan(model, problem, optimiser=optimiser, budget=budget, seed=seed, pool=pool)
+            plan(model, problem, optimiser=optimiser, budget=budget, seed=seed, pool=pool, prior=prior)
             for seed in range(repeats)
         ]
         seconds = [result.plan_time_s for result in results]
@@ -209,6 +214,12 @@ def main() -> int:
     )
     parser.add_argument("--json", type=Path)
     parser.add_argument("--figure", type=Path, help="a PNG of the median seconds per plan on each path")
+    parser.add_argument(
+        "--prior",
+        choices=["none", "heuristic"],
+        default="none",
+        help="plan around the cell's heuristic prior, as the cells do (their candidates meet more contact: slower)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     pool = RolloutPool(args.workers) if args.workers else None  # forked now, before the simulator
@@ -231,7 +242,10 @@ def main() -> int:
             if skill == "transport":  # transport starts after a push, as in a run
                 skills.execute("push", skills.heuristic("push"))
             start_scene = sim.state()
-            problem = planner.problem(skill, start_scene).problem
+            parts = planner.problem(skill, start_scene)
+            problem = parts.problem
+            # The cell's prior (heuristic, half the samples around it, its trust margin) or none.
+            prior = planner.prior(parts) if args.prior == "heuristic" else None
             tag = f"[{kind} {skill}]"
             row = {
                 "kind": kind,
@@ -268,7 +282,7 @@ def main() -> int:
                     {
                         f"{path}_{key}": value
                         for key, value in plan_seconds(
-                            network, problem, args.candidates, args.plan_repeats, on_pool
+                            network, problem, args.candidates, args.plan_repeats, on_pool, prior
                         ).items()
                     }
                 )
@@ -295,7 +309,7 @@ def main() -> int:
                     {
                         f"compiled_{key}": value
                         for key, value in plan_seconds(
-                            planning, problem, args.candidates, args.plan_repeats
+                            planning, problem, args.candidates, args.plan_repeats, None, prior
                         ).items()
                     }
                 )
@@ -321,7 +335,8 @@ def main() -> int:
 
     print()
     print(
-        f"planning benchmark: {args.cell} seed {args.seed}, {args.threads} threads, {args.candidates} candidates"
+        f"planning benchmark: {args.cell} seed {args.seed}, {args.threads} threads, {args.candidates} candidates, "
+        f"prior {args.prior}"
     )
     print("candidates/s of the rollout, and the simulator's cost per candidate over the fastest GNN path:")
     print(
