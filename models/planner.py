@@ -299,8 +299,9 @@ def plan(
     prior only): the best candidate must also beat the prior by the second model's margin
     in that model's prediction, or the prior is kept (``Plan.vetoed``). ``pool``: score the
     search's batches in its worker processes (:mod:`models.rollout_pool`; the same costs bit
-    for bit, so the same plan); gradient descent's steps, which need the gradient, and the
-    few-candidate checks after the search stay in this process.
+    for bit, so the same plan), and predict the chosen outcome there; gradient descent's
+    steps, which need the gradient, and the second opinion (2 candidates) stay in this
+    process. The prior's cost comes from the search's first batch (:class:`_Scorer`).
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
