@@ -35,7 +35,9 @@ from __future__ import annotations
 
 import collections
 import itertools
+import logging
 import multiprocessing
+import os
 import pickle
 import signal
 import threading
@@ -45,6 +47,14 @@ from typing import Any
 import torch
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
+LOG = logging.getLogger(__name__)
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on (its affinity where the platform says)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def _default_start_method() -> str:
@@ -153,6 +163,11 @@ class RolloutPool:
             raise ValueError(
                 f"a rollout pool needs workers >= 1 and threads >= 1, got {workers} and {threads_per_worker}"
             )
+        if workers * threads_per_worker > available_cores():
+            LOG.warning(
+                "%d rollout workers x %d threads on %d cores: they share cores (the same plans, slower)",
+                workers, threads_per_worker, available_cores(),
+            )  # fmt: skip
         start_method = start_method or _default_start_method()
         context = multiprocessing.get_context(start_method)
         self.start_method = start_method

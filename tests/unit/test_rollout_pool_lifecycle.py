@@ -15,11 +15,11 @@ import time
 
 import pytest
 
-from models.rollout_pool import RolloutPool
+from models.rollout_pool import RolloutPool, available_cores
 
 ORPHAN_SCRIPT = """
 import os, signal, sys
-from models.rollout_pool import RolloutPool
+from models.rollout_pool import RolloutPool, available_cores
 pool = RolloutPool(2, start_method=sys.argv[1])
 pool.wait_ready()
 print(" ".join(str(p.pid) for p in pool._processes), flush=True)
@@ -69,3 +69,10 @@ def test_workers_end_when_the_planning_process_is_killed(start_method):
 def test_a_pool_refuses_nonsense_sizes():
     with pytest.raises(ValueError, match="workers >= 1"):
         RolloutPool(0)
+
+
+def test_more_workers_than_cores_is_allowed_but_named(caplog):
+    with caplog.at_level("WARNING", logger="models.rollout_pool"):
+        with RolloutPool(available_cores() + 1, start_method="fork") as pool:
+            pool.wait_ready()
+    assert any("share cores" in record.getMessage() for record in caplog.records)
