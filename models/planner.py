@@ -196,18 +196,7 @@ def candidate_costs(
     :func:`models.batched_rollout.rollout_candidates`).
     """
     physical = problem.space.to_physical(normalised.to(torch.float64))
-    poses = problem.primitive.key_poses(problem.context, physical)
-    labels = tuple(spec.label for spec in problem.primitive.specs)
-    layouts = gripper_layouts_for(model, labels)
-    predicted = rollout_candidates(
-        model,
-        problem.scene,
-        poses.positions_in_world_m,
-        poses.quaternions_wxyz_in_world,
-        layouts,
-        prefix_cache=prefix_cache,
-        parameter_free_poses=problem.primitive.parameter_free_poses,
-    )
+    poses, layouts, predicted = _rolled(model, problem, physical, prefix_cache)
     collisions = collision_fraction(
         problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
     )
@@ -223,18 +212,27 @@ def predict(
     """The model's predicted outcome (M, P, 3) of one physical parameter vector
     (``prefix_cache``: as in :func:`candidate_costs`)."""
     vector = torch.tensor([[physical[name] for name in problem.space.names]], dtype=torch.float64)
-    poses = problem.primitive.key_poses(problem.context, vector)
-    layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
     with torch.no_grad():
-        return rollout_candidates(
-            model,
-            problem.scene,
-            poses.positions_in_world_m,
-            poses.quaternions_wxyz_in_world,
-            layouts,
-            prefix_cache=prefix_cache,
-            parameter_free_poses=problem.primitive.parameter_free_poses,
-        )[0]
+        return _rolled(model, problem, vector, prefix_cache)[2][0]
+
+
+def _rolled(
+    model: torch.nn.Module, problem: PlanningProblem, physical: torch.Tensor, prefix_cache: dict | None
+):
+    """The key poses, gripper layouts and predicted objects (B, M, P, 3) of physical
+    parameter candidates (B, D)."""
+    poses = problem.primitive.key_poses(problem.context, physical)
+    layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
+    predicted = rollout_candidates(
+        model,
+        problem.scene,
+        poses.positions_in_world_m,
+        poses.quaternions_wxyz_in_world,
+        layouts,
+        prefix_cache=prefix_cache,
+        parameter_free_poses=problem.primitive.parameter_free_poses,
+    )
+    return poses, layouts, predicted
 
 
 class _Scorer:
