@@ -248,9 +248,7 @@ class RolloutPool:
             return self._costs(model, problem, normalised)
 
     def _costs(self, model: torch.nn.Module, problem, normalised: torch.Tensor) -> torch.Tensor:
-        if self.closed:
-            raise RolloutPoolError(f"the rollout pool is closed{f' ({self.broken})' if self.broken else ''}")
-        self.wait_ready()
+        self._check_open()
         model_token = self._token_of_model(model)
         problem_token = self._token_of_problem(problem)
         shares = [share for share in torch.tensor_split(normalised.detach(), self.workers) if len(share)]
@@ -271,16 +269,18 @@ class RolloutPool:
             RolloutPoolError: As :meth:`costs`.
         """
         with self._lock:
-            if self.closed:
-                raise RolloutPoolError(
-                    f"the rollout pool is closed{f' ({self.broken})' if self.broken else ''}"
-                )
-            self.wait_ready()
+            self._check_open()
             model_token = self._token_of_model(model)
             problem_token = self._token_of_problem(problem)
             self._ensure_sent(0, model, model_token, problem, problem_token, {})
             self._send(0, ("predict", model_token, problem_token, dict(physical)))
             return self._expect(0, "predict")
+
+    def _check_open(self) -> None:
+        """Raises :class:`RolloutPoolError` if the pool is closed; waits for its workers' start."""
+        if self.closed:
+            raise RolloutPoolError(f"the rollout pool is closed{f' ({self.broken})' if self.broken else ''}")
+        self.wait_ready()
 
     def _ensure_sent(
         self, index: int, model, model_token: int, problem, problem_token: int, payloads: dict
