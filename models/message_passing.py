@@ -179,6 +179,15 @@ class MessagePassingNetwork(nn.Module):
             fused = not torch.is_grad_enabled() and fused_path_available()
         if fused:
             return self._propagate_fused(nodes, edges, receivers, senders, groups, group_count, final_edges)
+        real_edges = edges.shape[0]
+        if torch.is_grad_enabled() and not self.training:
+            # Gradient-descent planning: pad the edge rows as the fused path does, so oneDNN's
+            # kernel cache keeps hitting in the forward and the backward pass (every step's
+            # graph has a new edge count). Padding rows are never summed into a node, so no
+            # gradient flows through them. Training (and every no-gradient call) is unchanged.
+            rows = padded_rows(real_edges)
+            edges = _pad_rows(edges, rows)
+            receivers, senders = _pad_rows(receivers, rows), _pad_rows(senders, rows)
         node_latent = self.node_encoder(nodes)
         edge_latent = _mlp_tail(self.edge_encoder[1:], self.edge_encoder[0](edges))
         if self.group_updates is not None and groups is not None:
@@ -204,7 +213,9 @@ class MessagePassingNetwork(nn.Module):
             pre += from_receiver.index_select(0, receivers)
             pre += from_sender.index_select(0, senders)
             edge_latent = edge_latent + _mlp_tail(rest, pre)
-            incoming = torch.zeros_like(node_latent).index_add_(0, receivers, edge_latent)
+            incoming = torch.zeros_like(node_latent).index_add_(
+                0, receivers[:real_edges], edge_latent[:real_edges]
+            )
             node_latent = node_latent + node_update(torch.cat([node_latent, incoming], dim=-1))
             if self.group_updates is not None and groups is not None:
                 members = node_latent[member_index]
