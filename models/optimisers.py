@@ -196,10 +196,68 @@ def cross_entropy_method(
     return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
 
 
+@dataclass(frozen=True)
+class Descent:
+    """What :func:`adam_descent` saw: at each step, every start's cost and point before that
+    step's update.
+
+    Attributes:
+        costs: (T, S) for T steps taken (T is less than asked where the time ran out).
+        points: (T, S, D), normalised.
+    """
+
+    costs: torch.Tensor
+    points: torch.Tensor
+
+
+Descend = Callable[[torch.Tensor, int, float, float], Descent]
+
+
+def adam_descent(
+    cost: Cost, starts: torch.Tensor, steps: int, learning_rate: float, time_left_s: float
+) -> Descent:
+    """Adam on the sum of ``cost`` from ``starts`` (S, D), clamped to the box after each step.
+
+    A start's gradient is its own cost's alone (the costs of a batch do not depend on each
+    other's rows) and Adam's update is elementwise, so the starts may be split between
+    processes and each share descended apart (:meth:`models.rollout_pool.RolloutPool.descend`):
+    the same steps. Starts no new step after ``time_left_s``.
+    """
+    deadline = time.perf_counter() + time_left_s
+    variables = starts.detach().clone().requires_grad_(True)
+    optimiser = torch.optim.Adam([variables], lr=learning_rate)
+    costs, points = [], []
+    for _ in range(steps):
+        if time.perf_counter() > deadline:
+            break
+        step_costs = cost(variables)
+        costs.append(step_costs.detach().clone())
+        points.append(variables.detach().clone())
+        optimiser.zero_grad()
+        step_costs.sum().backward()
+        optimiser.step()
+        with torch.no_grad():
+            variables.clamp_(-1, 1)
+    if not costs:
+        return Descent(starts.new_zeros(0, len(starts)), starts.new_zeros(0, *starts.shape))
+    return Descent(torch.stack(costs), torch.stack(points))
+
+
 def gradient_descent(
-    cost: Cost, dimension: int, budget: Budget, generator: torch.Generator, prior: Prior | None = None
+    cost: Cost,
+    dimension: int,
+    budget: Budget,
+    generator: torch.Generator,
+    prior: Prior | None = None,
+    *,
+    descend: Descend | None = None,
 ) -> OptimiserResult:
-    """Random candidates (partly around ``prior``), then Adam from the best ``starts`` of them."""
+    """Random candidates (partly around ``prior``), then Adam from the best ``starts`` of them.
+
+    ``descend(starts, steps, learning_rate, time_left_s)``: runs the Adam steps
+    (:func:`adam_descent` on ``cost`` when None; a rollout pool splits the starts between its
+    workers, with the same result).
+    """
     started = time.perf_counter()
     starts = max(1, min(budget.starts, budget.samples // 2))
     initial_count = max(starts, budget.samples // 2)
@@ -210,23 +268,23 @@ def gradient_descent(
     order = torch.argsort(costs)
     best_u, best_cost = u[order[0]], float(costs[order[0]])
     history = [best_cost]
-    variables = u[order[:starts]].clone().requires_grad_(True)
-    optimiser = torch.optim.Adam([variables], lr=budget.learning_rate)
     steps = max(1, (budget.samples - evaluated) // starts)
-    for _ in range(steps):
-        if time.perf_counter() - started > budget.time_limit_s:
-            break
-        costs = cost(variables)
+    if descend is None:
+
+        def descend(points, count, learning_rate, time_left_s):  # noqa: E306 - the default
+            return adam_descent(cost, points, count, learning_rate, time_left_s)
+
+    descent = descend(
+        u[order[:starts]].clone(),
+        steps,
+        budget.learning_rate,
+        budget.time_limit_s - (time.perf_counter() - started),
+    )
+    for values, points in zip(descent.costs, descent.points):
         evaluated += starts
-        values = costs.detach()
         index = int(torch.argmin(values))
         if float(values[index]) < best_cost:
-            best_u, best_cost = variables.detach()[index].clone(), float(values[index])
-        optimiser.zero_grad()
-        costs.sum().backward()
-        optimiser.step()
-        with torch.no_grad():
-            variables.clamp_(-1, 1)
+            best_u, best_cost = points[index].clone(), float(values[index])
         history.append(best_cost)
     return OptimiserResult(best_u, best_cost, evaluated, tuple(history))
 
@@ -240,11 +298,13 @@ def optimise(
     prior: Prior | None = None,
     *,
     batches_per_call: int = 1,
+    descend: Descend | None = None,
 ) -> OptimiserResult:
     """Runs the named optimiser (one of :data:`OPTIMISERS`), optionally with a ``prior``.
 
     ``batches_per_call``: random shooting scores that many of its batches per call (the
     same result; see :func:`random_shooting`); the others' batches are their iterations.
+    ``descend``: gradient descent's Adam steps (see :func:`gradient_descent`).
 
     Raises:
         ValueError: Unknown name.
@@ -258,4 +318,6 @@ def optimise(
         raise ValueError(f"unknown optimiser {name!r} (expected one of {', '.join(OPTIMISERS)})")
     if name == "random_shooting":
         return random_shooting(cost, dimension, budget, generator, prior, batches_per_call=batches_per_call)
+    if name == "gradient_descent":
+        return gradient_descent(cost, dimension, budget, generator, prior, descend=descend)
     return methods[name](cost, dimension, budget, generator, prior)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import torch
 
 from models.batched_rollout import gripper_layouts_for, rollout_candidates
-from models.optimisers import Budget, Prior, optimise
+from models.optimisers import Budget, Descent, Prior, adam_descent, optimise
 from models.planning_scene import GoalParticles, PlanningScene
 from models.rigid import fit_rigid_transform
 from models.rollout_pool import RolloutPool, RolloutPoolError
@@ -237,7 +237,8 @@ def _rolled(
 
 class _Scorer:
     """The search's cost function: in ``pool``'s workers while no gradient is taken, else (or
-    once the pool has failed: a warning, and the plan goes on) in this process.
+    once the pool has failed: a warning, and the plan goes on) in this process; and gradient
+    descent's Adam steps (:meth:`descend`), in the workers too.
 
     ``watched`` (the prior's centre, normalised, float64): the optimisers score it as row 0 of
     their first batch, and its cost there is kept (:attr:`watched_cost`), so the plan need not
@@ -266,6 +267,17 @@ class _Scorer:
             except RolloutPoolError as error:
                 LOG.warning("%s; predicting in the planning process", error)
         return predict(self.model, self.problem, physical, self.prefix_cache)
+
+    def descend(self, starts: torch.Tensor, steps: int, learning_rate: float, time_left_s: float) -> Descent:
+        """Gradient descent's Adam steps (:func:`models.optimisers.adam_descent`): split
+        between the pool's workers if there is one (the same steps), else in this process."""
+        deadline = time.perf_counter() + time_left_s
+        if self.pool is not None and not self.pool.closed:
+            try:
+                return self.pool.descend(self.model, self.problem, starts, steps, learning_rate, time_left_s)
+            except RolloutPoolError as error:
+                LOG.warning("%s; descending in the planning process", error)
+        return adam_descent(self, starts, steps, learning_rate, deadline - time.perf_counter())
 
     def _costs(self, normalised: torch.Tensor) -> torch.Tensor:
         pool = self.pool
@@ -297,9 +309,10 @@ def plan(
     prior only): the best candidate must also beat the prior by the second model's margin
     in that model's prediction, or the prior is kept (``Plan.vetoed``). ``pool``: score the
     search's batches in its worker processes (:mod:`models.rollout_pool`; the same costs bit
-    for bit, so the same plan), and predict the chosen outcome there; gradient descent's
-    steps, which need the gradient, and the second opinion (2 candidates) stay in this
-    process. The prior's cost comes from the search's first batch (:class:`_Scorer`).
+    for bit, so the same plan), run gradient descent's Adam steps there (its starts split
+    between the workers: :meth:`_Scorer.descend`), and predict the chosen outcome there; the
+    second opinion (2 candidates) stays in this process. The prior's cost comes from the
+    search's first batch (:class:`_Scorer`).
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
@@ -313,6 +326,7 @@ def plan(
         generator,
         prior,
         batches_per_call=score.pool.workers if score.pool is not None else 1,
+        descend=score.descend,
     )
     chosen, cost, kept_prior, prior_cost = result.parameters.detach(), result.cost, False, None
     if prior is not None:

@@ -46,6 +46,8 @@ from typing import Any
 
 import torch
 
+from models.optimisers import Descent
+
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
 LOG = logging.getLogger(__name__)
 
@@ -87,6 +89,7 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
         other.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(threads)
+    from models.optimisers import adam_descent
     from models.planner import candidate_costs, predict  # imported here: a worker pays it at start
 
     models: collections.OrderedDict[int, Any] = collections.OrderedDict()
@@ -120,6 +123,18 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
                 with torch.no_grad():
                     costs = candidate_costs(models[model_token], problems[problem_token], normalised, cache)
                 connection.send(("costs", costs))
+            elif kind == "descend":
+                _, model_token, problem_token, starts, steps, learning_rate, time_left_s = message
+                models.move_to_end(model_token)
+                problems.move_to_end(problem_token)
+                cache = prefix_caches.setdefault((model_token, problem_token), {})
+                model, problem = models[model_token], problems[problem_token]
+                with torch.enable_grad():
+                    descent = adam_descent(
+                        lambda u: candidate_costs(model, problem, u, cache),  # noqa: B023 - used here only
+                        starts, steps, learning_rate, time_left_s,
+                    )  # fmt: skip
+                connection.send(("descend", descent))
             elif kind == "predict":
                 _, model_token, problem_token, physical = message
                 models.move_to_end(model_token)
@@ -260,6 +275,41 @@ class RolloutPool:
         for index in range(len(shares)):
             replies.append(self._expect(index, "costs"))
         return torch.cat(replies)
+
+    def descend(
+        self,
+        model: torch.nn.Module,
+        problem,
+        starts: torch.Tensor,
+        steps: int,
+        learning_rate: float,
+        time_left_s: float,
+    ) -> Descent:
+        """:func:`models.optimisers.adam_descent` on :func:`models.planner.candidate_costs`
+        from ``starts`` (S, D), the starts split between the workers, each share descended
+        in its worker (the gradient steps run there too); the same steps as in this process.
+        Where a worker ran out of time first, every share is cut to the steps all took.
+
+        Raises:
+            RolloutPoolError: As :meth:`costs`.
+        """
+        with self._lock:
+            self._check_open()
+            model_token = self._token_of_model(model)
+            problem_token = self._token_of_problem(problem)
+            shares = [share for share in torch.tensor_split(starts.detach(), self.workers) if len(share)]
+            payloads: dict[str, bytes] = {}
+            for index, share in enumerate(shares):
+                self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
+                self._send(
+                    index, ("descend", model_token, problem_token, share, steps, learning_rate, time_left_s)
+                )
+            replies = [self._expect(index, "descend") for index in range(len(shares))]
+        taken = min(len(reply.costs) for reply in replies)
+        return Descent(
+            torch.cat([reply.costs[:taken] for reply in replies], dim=1),
+            torch.cat([reply.points[:taken] for reply in replies], dim=1),
+        )
 
     def predict(self, model: torch.nn.Module, problem, physical: dict[str, float]) -> torch.Tensor:
         """:func:`models.planner.predict` of one physical parameter vector, in the first

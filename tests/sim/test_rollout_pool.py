@@ -67,10 +67,12 @@ def test_a_pool_scores_candidates_bit_for_bit_as_the_planning_process(problems, 
     assert pool.workers == 2 and not pool.closed
 
 
-@pytest.mark.parametrize("optimiser", ["cem", "random_shooting"])
+@pytest.mark.parametrize("optimiser", ["cem", "random_shooting", "gradient_descent"])
 def test_a_plan_on_a_pool_is_the_plan_without_one(problems, pool, optimiser):
+    """Gradient descent too: its starts are split between the workers, each share descended
+    in its worker (7 starts: an odd split; 60 random candidates, then 8 Adam steps)."""
     model, problem = problems["transport"]
-    budget = Budget(samples=120, iterations=3, time_limit_s=600)
+    budget = Budget(samples=120, iterations=3, starts=7, time_limit_s=600)
     alone = plan(model, problem, optimiser=optimiser, budget=budget, seed=5)
     pooled = plan(model, problem, optimiser=optimiser, budget=budget, seed=5, pool=pool)
     assert pooled.parameters == alone.parameters
@@ -78,17 +80,18 @@ def test_a_plan_on_a_pool_is_the_plan_without_one(problems, pool, optimiser):
     assert torch.equal(pooled.predicted_particles, alone.predicted_particles)
 
 
-def test_a_dead_worker_closes_the_pool_and_the_plan_goes_on_in_process(problems, pool, caplog):
+@pytest.mark.parametrize("optimiser", ["cem", "gradient_descent"])
+def test_a_dead_worker_closes_the_pool_and_the_plan_goes_on_in_process(problems, pool, caplog, optimiser):
     model, problem = problems["push"]
-    budget = Budget(samples=60, iterations=2, time_limit_s=600)
+    budget = Budget(samples=60, iterations=2, starts=4, time_limit_s=600)
     pool.wait_ready()
     pool._processes[1].kill()  # as the kernel's OOM killer would
     pool._processes[1].join()
     with caplog.at_level(logging.WARNING, logger="models.planner"):
-        pooled = plan(model, problem, optimiser="cem", budget=budget, seed=2, pool=pool)
+        pooled = plan(model, problem, optimiser=optimiser, budget=budget, seed=2, pool=pool)
     assert pool.closed and "rollout worker 1 exited" in pool.broken
     assert any("rollout worker 1 exited" in record.getMessage() for record in caplog.records)
-    assert pooled.parameters == plan(model, problem, optimiser="cem", budget=budget, seed=2).parameters
+    assert pooled.parameters == plan(model, problem, optimiser=optimiser, budget=budget, seed=2).parameters
     with pytest.raises(RolloutPoolError, match="closed"):
         pool.costs(model, problem, _candidates(problem, 4, 0))
     assert not any(process.is_alive() for process in pool._processes)
@@ -130,6 +133,26 @@ def test_a_plan_takes_its_priors_cost_from_the_first_batch_exactly(problems, poo
     in_process = plan(model, problem, optimiser=optimiser, budget=budget, seed=1, prior=prior)
     assert on_pool.prior_cost == in_process.prior_cost == expected
     assert on_pool.kept_prior and on_pool.parameters == in_process.parameters
-    if optimiser != "gradient_descent":  # its Adam steps score in this process
-        assert calls.count(1) == 0  # the prior was never scored again on its own
+    assert calls.count(1) == 0  # the prior was never scored again on its own
     assert torch.equal(on_pool.predicted_particles, in_process.predicted_particles)
+
+
+def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problems, pool, caplog, monkeypatch):
+    """The random batch is scored on the healthy pool; worker 1 dies as the Adam steps are
+    sent: the steps run in this process instead, and the plan is the same."""
+    model, problem = problems["push"]
+    budget = Budget(samples=60, starts=4, time_limit_s=600)
+    descend = pool.descend
+
+    def dying(*args, **kwargs):
+        pool._processes[1].kill()
+        pool._processes[1].join()
+        return descend(*args, **kwargs)
+
+    monkeypatch.setattr(pool, "descend", dying)
+    with caplog.at_level(logging.WARNING, logger="models.planner"):
+        pooled = plan(model, problem, optimiser="gradient_descent", budget=budget, seed=3, pool=pool)
+    assert pool.closed and "rollout worker 1" in pool.broken
+    assert any("descending in the planning process" in record.getMessage() for record in caplog.records)
+    alone = plan(model, problem, optimiser="gradient_descent", budget=budget, seed=3)
+    assert pooled.parameters == alone.parameters and pooled.history == alone.history
