@@ -99,3 +99,58 @@ def test_cameras_still_render_after_a_model_rebuild(main_cell):
     assert not np.array_equal(after["top"], after["side"])
     for name in ("top", "side"):
         assert np.abs(after[name].astype(int) - before[name].astype(int)).mean() < 2.0, name
+
+
+def test_set_densities_scales_mass_and_inertia_and_keeps_the_state(main_cell):
+    _, sim = main_cell
+    sim.reset(31)
+    name = sim.scene_sample.objects[0].spec.name
+    body = sim.env.object_body_ids[name]
+    density = sim.scene_sample.objects[0].spec.density_kg_m3
+    mass, inertia, subtree = (
+        float(sim.model.body_mass[body]),
+        sim.model.body_inertia[body].copy(),
+        float(sim.model.body_subtreemass[body]),
+    )
+    qpos, qvel = sim.data.qpos.copy(), sim.data.qvel.copy()
+    sim.set_densities({name: 2.5 * density})
+    np.testing.assert_allclose(sim.model.body_mass[body], 2.5 * mass, rtol=1e-12)
+    np.testing.assert_allclose(sim.model.body_inertia[body], 2.5 * inertia, rtol=1e-12)
+    np.testing.assert_allclose(sim.model.body_subtreemass[body], 2.5 * subtree, rtol=1e-12)  # mj_setConst ran
+    assert np.array_equal(sim.data.qpos, qpos) and np.array_equal(sim.data.qvel, qvel)  # the state is kept
+    assert sim.scene_sample.objects[0].spec.density_kg_m3 == 2.5 * density
+    info = sim.reset(31)  # the seed's own density back, in place
+    assert not info.rebuilt
+    np.testing.assert_allclose(sim.model.body_mass[body], mass, rtol=1e-9)
+    np.testing.assert_allclose(sim.model.body_inertia[body], inertia, rtol=1e-9)
+
+
+def test_set_densities_refuses_unknown_objects_and_bad_densities(main_cell):
+    _, sim = main_cell
+    name = sim.scene_sample.objects[0].spec.name
+    masses = sim.model.body_mass.copy()
+    with pytest.raises(ValueError, match="no object named nothing_here"):
+        sim.set_densities({"nothing_here": 100.0})
+    for bad in (0.0, -5.0, float("nan")):
+        with pytest.raises(ValueError, match=f"{name}: density must be a positive number"):
+            sim.set_densities({name: bad})
+    assert np.array_equal(sim.model.body_mass, masses)  # nothing changed
+
+
+def test_a_composite_whose_density_changed_is_rebuilt_not_resized():
+    """A lint roller (cylinders) given another density: the next reset rebuilds the model
+    (an in-place resize would give its cylinders the bounding box's size)."""
+    cell = load_cell("cell_configs/setup_c.yaml")
+    with SimCell(cell, 0) as sim, SimCell(cell, 0) as fresh:
+        roller = next(p.spec.name for p in sim.scene_sample.objects if len(p.spec.parts) > 1)
+        sim.set_densities(
+            {
+                roller: 3.0
+                * next(p.spec.density_kg_m3 for p in sim.scene_sample.objects if p.spec.name == roller)
+            }
+        )
+        assert sim.reset(0).rebuilt
+        for field in ("geom_size", "body_mass", "body_inertia"):
+            np.testing.assert_allclose(
+                getattr(sim.model, field), getattr(fresh.model, field), rtol=1e-9, err_msg=field
+            )

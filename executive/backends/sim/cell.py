@@ -11,7 +11,8 @@ densities did not change, a model rebuild otherwise); ``state()``, ``particles()
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -151,6 +152,49 @@ class SimCell:
             duration_s=time.perf_counter() - started,
         )
         return self.last_reset
+
+    def set_densities(self, densities_kg_m3: Mapping[str, float]) -> None:
+        """Gives the named objects new uniform densities, in place and now: each one's mass and
+        inertia scale with its density, and the physics state (poses, velocities, the
+        controller's targets) is left as it is. The scene sample records the new densities,
+        so the next :meth:`reset` puts the seed's own back (an in-place resize or a rebuild).
+
+        Used to ask what an object's mass, which no model or camera sees, decides
+        (``benchmarks/dynamics_noise_floor.py``).
+
+        Raises:
+            ValueError: An unknown object name, or a density that is not a positive number.
+        """
+        specs = {placed.spec.name: placed.spec for placed in self.env.scene.objects}
+        unknown = sorted(set(densities_kg_m3) - set(specs))
+        if unknown:
+            raise ValueError(
+                f"set_densities: no object named {', '.join(unknown)} (objects: {', '.join(specs)})"
+            )
+        for name, density in densities_kg_m3.items():
+            if not np.isfinite(density) or density <= 0:
+                raise ValueError(
+                    f"set_densities: {name}: density must be a positive number of kg/m^3 (got {density})"
+                )
+        state = self.snapshot()
+        for name, density in densities_kg_m3.items():
+            body = self.env.object_body_ids[name]
+            ratio = density / specs[name].density_kg_m3
+            self.model.body_mass[body] *= ratio
+            self.model.body_inertia[body] *= ratio
+        mujoco.mj_setConst(self.model, self.data)  # mass-dependent constants; it poses data at qpos0
+        self.restore(state)
+        self.env.scene = replace(
+            self.env.scene,
+            objects=tuple(
+                replace(
+                    placed, spec=replace(placed.spec, density_kg_m3=float(densities_kg_m3[placed.spec.name]))
+                )
+                if placed.spec.name in densities_kg_m3
+                else placed
+                for placed in self.env.scene.objects
+            ),
+        )
 
     def close(self) -> None:
         """Frees the simulator (and its GL context). The cell is unusable afterwards."""

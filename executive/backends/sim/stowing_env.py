@@ -318,8 +318,9 @@ class StowingCellEnv(ManipulationEnv):
         if new.structure_key() == old.structure_key():
             self.hard_reset = False
         elif _resizable(old, new):
-            for placed in new.objects:
-                self._resize_box(placed.spec)
+            for before, placed in zip(old.objects, new.objects):
+                if placed.spec != before.spec:
+                    self._resize_box(placed.spec)
             mujoco.mj_setConst(self.sim.model._model, self.sim.data._data)
             self.hard_reset = False
         else:
@@ -347,14 +348,19 @@ class StowingCellEnv(ManipulationEnv):
 
 
 def _resizable(old: SceneSample, new: SceneSample) -> bool:
-    """Whether ``new`` differs from ``old`` only in sizes/densities of single-box objects."""
+    """Whether ``new`` differs from ``old`` only in sizes/densities of single-box objects.
+
+    NB: an object of several parts (a composite) whose density alone changed is rebuilt, not
+    resized: :meth:`StowingCellEnv._resize_box` gives every geom of a body the box's size."""
     if len(old.objects) != len(new.objects):
         return False
     for before, after in zip(old.objects, new.objects):
         a, b = before.spec, after.spec
+        if a == b:
+            continue
         if (a.name, a.kind, a.friction, a.rgba) != (b.name, b.kind, b.friction, b.rgba):
             return False
-        if a.parts != b.parts and not (
+        if not (
             len(a.parts) == len(b.parts) == 1
             and a.parts[0].shape == b.parts[0].shape == "box"
             and a.parts[0].center_m == b.parts[0].center_m == (0.0, 0.0, 0.0)
