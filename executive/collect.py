@@ -24,6 +24,7 @@ complete, so an interrupted run resumes where it stopped.
 from __future__ import annotations
 
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -185,7 +186,13 @@ def _frame(sim, gripper_boxes, particles_per_object: int) -> dict:
     }
 
 
-def _run_episode(plan: EpisodePlan) -> dict:
+def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | None = None) -> dict:
+    """Runs and records one episode in this worker's simulator.
+
+    ``before_skill``: called with the :class:`~executive.backends.sim.cell.SimCell` right
+    before the recorded skill starts (after transport's preceding push); the noise-floor
+    benchmark (``benchmarks/dynamics_noise_floor.py``) changes the objects' masses there.
+    """
     from executive.backends.sim.cell import SimulationError
     from executive.backends.sim.robot import SimRobot
     from executive.backends.sim.scene_sampling import SceneError
@@ -222,6 +229,8 @@ def _run_episode(plan: EpisodePlan) -> dict:
                 for name, low, high in skills.space(skill).bounds
             }
             record["parameters"] = list(parameters.values())
+        if before_skill is not None:
+            before_skill(sim)
         gripper_boxes = _gripper_particles_local(sim.model)
         frames, labels = [_frame(sim, gripper_boxes, particles)], ["start"]
 
