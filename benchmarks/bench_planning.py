@@ -19,8 +19,9 @@ machine is shared and noisy:
   object-to-gripper edges skipped), today's path on a rollout pool of ``--workers`` processes
   (:mod:`models.rollout_pool`, one core each; 0 skips it), and (with ``--compile``) compiled, after one untimed
   warm-up plan (the first compiled plan recompiles for its batch shapes). NB: gradient descent
-  records a gradient, so it runs the reference message passing on every path, and in the
-  planning process on the pool path. NB: every path's plans keep a shared prefix's outcome
+  records a gradient, so its Adam steps run the reference message passing on every path
+  (edge rows padded, as the fused path pads them); on the pool path they run in the workers,
+  its starts split between them. NB: every path's plans keep a shared prefix's outcome
   across their batches (:func:`models.batched_rollout.rollout_candidates`' ``prefix_cache``;
   transport only); the fifth session's reference plans rolled it again for every batch.
 - ``--prior heuristic``: every plan searches around the cell's heuristic prior, as the cells'

@@ -36,10 +36,14 @@ class Budget:
 
     Attributes:
         samples: Candidate evaluations in total.
-        iterations: CEM iterations / gradient steps.
+        iterations: CEM iterations (gradient descent's steps follow from ``samples`` and
+            ``starts``: half the samples are its random batch, the rest its steps x starts).
         time_limit_s: Stop starting new batches after this long (the best so far is kept).
         elite_fraction: CEM's elite share of each iteration.
-        starts: Gradient descent's parallel starts.
+        starts: Gradient descent's parallel starts. 32: a step's forward and backward pass
+            is latency-bound at these sizes, so 32 starts x 15 steps took 1.4-1.5x less time
+            than 16 x 31 and found costs as low or lower in 8 of 9 plans (2026-12-13,
+            shelf_035 seeds 0-2 of each skill, the shipped models on a 2-worker pool).
         learning_rate: Gradient descent's step size (normalised units).
     """
 
@@ -47,7 +51,7 @@ class Budget:
     iterations: int = 5
     time_limit_s: float = 60.0
     elite_fraction: float = 0.1
-    starts: int = 16
+    starts: int = 32
     learning_rate: float = 0.05
 
 
