@@ -8,13 +8,14 @@ machine, where the same plan's absolute time varies by a third between runs.
 
 ``--reference`` also runs each checkpoint on the reference message passing (every edge of
 the last round, one operator per step: :func:`bench_planning.reference_path`), so one run
-gives the speed-up of the fused path. ``--optimiser`` picks another optimiser. Repeat r
+gives the speed-up of the fused path. ``--optimiser`` picks another optimiser; ``--starts 16,32`` runs each
+variant with each number of gradient-descent starts (``Budget.starts``). Repeat r
 plans with seed r: fresh candidates, so fresh graph shapes, as in a run.
 
 Usage::
 
     python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
-        [--reference] [--optimiser cem|random_shooting|gradient_descent]
+        [--reference] [--optimiser cem|random_shooting|gradient_descent] [--workers 2] [--starts 16,32]
 """
 
 from __future__ import annotations
@@ -55,7 +56,13 @@ def main() -> int:
     parser.add_argument(
         "--workers", type=int, default=0, help="also each checkpoint on a rollout pool of this many processes"
     )
+    parser.add_argument(
+        "--starts",
+        default="",
+        help="comma-separated gradient-descent starts, each a variant (default: Budget's)",
+    )
     args = parser.parse_args()
+    starts = [int(value) for value in args.starts.split(",") if value] or [Budget().starts]
     pool = RolloutPool(args.workers) if args.workers else None
     torch.set_num_threads(args.threads)
     cell = load_cell(args.cell)
@@ -83,21 +90,25 @@ def main() -> int:
         names += [f"{name} ({args.workers} workers)" for name in names]
         models, problems, pools = models * 2, problems * 2, pools + [pool] * len(models)
         pool.wait_ready()
+    if len(starts) > 1:
+        names = [f"{name} ({count} starts)" for count in starts for name in names]
+        models, problems, pools = models * len(starts), problems * len(starts), pools * len(starts)
+    variant_starts = [count for count in starts for _ in range(len(models) // len(starts))]
     times: list[list[float]] = [[] for _ in models]
     for repeat in range(args.repeats):
         for index, (model, problem) in enumerate(zip(models, problems)):
             started = time.perf_counter()
-            plan(
+            result = plan(
                 model,
                 problem,
                 optimiser=args.optimiser,
-                budget=Budget(samples=1000, iterations=5, time_limit_s=600),
+                budget=Budget(samples=1000, iterations=5, time_limit_s=600, starts=variant_starts[index]),
                 seed=repeat,
                 pool=pools[index],
             )
             times[index].append(time.perf_counter() - started)
             print(
-                f"repeat {repeat + 1}/{args.repeats} {names[index]}: {times[index][-1]:.2f} s",
+                f"repeat {repeat + 1}/{args.repeats} {names[index]}: {times[index][-1]:.2f} s, cost {result.cost:.4g}",
                 flush=True,
             )
     base = statistics.median(times[0])

@@ -152,9 +152,8 @@ def plan_seconds(model, problem, candidates: int, repeats: int, pool=None, prior
 
 
 def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: float = 2.0) -> None:
-    """A PNG bar chart: median seconds per plan, one group per skill and sampling optimiser,
-    one bar per code path, with the ``target_s`` line (drawn with Pillow, as
-    :mod:`models.figures`)."""
+    """A PNG bar chart: median seconds per plan, one group per skill and optimiser, one bar
+    per code path, with the ``target_s`` line (drawn with Pillow, as :mod:`models.figures`)."""
     from PIL import Image, ImageDraw
 
     colours = {
@@ -163,7 +162,10 @@ def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: f
         "pool": (40, 160, 90),
         "compiled": (200, 120, 40),
     }
-    groups = [(row, optimiser) for row in rows for optimiser in ("random_shooting", "cem")]
+    groups = [
+        (row, optimiser) for row in rows for optimiser in ("random_shooting", "cem", "gradient_descent")
+    ]
+    short = {"random_shooting": "RS", "cem": "CEM", "gradient_descent": "GD"}
     bar_px, gap_px, left_px, top_px, width_px = 14, 12, 190, 30, 720
     height_px = top_px + len(groups) * (len(paths) * bar_px + gap_px) + 40
     longest = max(row[f"{p}_{o}_s_per_plan_median"] for row, o in groups for p in paths)
@@ -176,7 +178,7 @@ def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: f
     draw.text((target_x + 4, height_px - 26), f"{target_s:g} s target", fill=(220, 40, 40))
     y = top_px
     for row, optimiser in groups:
-        label = f"{row['kind']} {row['skill']}, {'RS' if optimiser == 'random_shooting' else 'CEM'}"
+        label = f"{row['kind']} {row['skill']}, {short[optimiser]}"
         draw.text((10, y + bar_px * len(paths) / 2 - 6), label, fill="black")
         for name in paths:
             seconds = row[f"{name}_{optimiser}_s_per_plan_median"]

@@ -209,7 +209,8 @@ def main() -> int:
             mse_mm2(runs[a].reshape(-1, 3), runs[b].reshape(-1, 3))
             for a, b in itertools.combinations(sorted(runs), 2)
         ]
-        rows.append({"index": index, "floor_mm2": float(np.mean(pairs)) / 2})
+        replay = mse_mm2(runs[0].reshape(-1, 3), recorded[index].object_particles[-1].reshape(-1, 3))
+        rows.append({"index": index, "floor_mm2": float(np.mean(pairs)) / 2, "replay_mse_mm2": replay})
     for line in reasons:
         print("skipped:", line)
     if not rows:
@@ -219,8 +220,10 @@ def main() -> int:
     errors = model_errors(args.skill, kept, args.checkpoint_dir)
     floor = np.array([row["floor_mm2"] for row in rows])
     low, high = bootstrap_interval(floor)
-    print(f"\n{args.skill}: {len(rows)} episodes with {args.replicates} replicates each; replicate 0 vs the "
-          f"recorded outcome: largest particle difference {max(determinism_m) * 1000:.3g} mm")  # fmt: skip
+    replayed = np.array([row["replay_mse_mm2"] for row in rows])
+    print(f"\n{args.skill}: {len(rows)} episodes with {args.replicates} replicates each; replicate 0 (the recorded "
+          f"densities) against the recorded outcome: largest particle difference {max(determinism_m) * 1000:.3g} mm; "
+          f"{int((replayed > 1.0).sum())} episodes differ by more than 1 mm^2 (mean {replayed.mean():.1f} mm^2)")  # fmt: skip
     print("\n| | MSE mm^2 (mean [95 % CI]) | floor / it |")
     print("|---|---|---|")
     print(f"| floor: variance over masses | {floor.mean():.1f} [{low:.1f}, {high:.1f}] | 1.00 |")
