@@ -247,14 +247,19 @@ def main() -> int:
         print(f"\nThe bar needs ours <= object-level / 3 = {third:.1f} mm^2; the floor is {verdict} it "
               f"({floor.mean() / third:.2f}x).")  # fmt: skip
         summary["object_third_mm2"] = third
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=1, default=float))
-    if args.figure:
-        args.figure.parent.mkdir(parents=True, exist_ok=True)
-        floor_figure(rows, errors, args.figure)
-        print(f"figure: {args.figure}")
+    save_outputs(args.json, summary, args.figure, lambda path: floor_figure(rows, errors, path))
     return 0
+
+
+def save_outputs(json_path: Path | None, summary: dict, figure_path: Path | None, draw) -> None:
+    """Writes ``summary`` as JSON and ``draw(figure_path)``'s figure, each where a path is given."""
+    if json_path:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(summary, indent=1, default=float))
+    if figure_path:
+        figure_path.parent.mkdir(parents=True, exist_ok=True)
+        draw(figure_path)
+        print(f"figure: {figure_path}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ their range, about 1 in 3,000 uniform samples.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -273,11 +274,7 @@ def gradient_descent(
     best_u, best_cost = u[order[0]], float(costs[order[0]])
     history = [best_cost]
     steps = max(1, (budget.samples - evaluated) // starts)
-    if descend is None:
-
-        def descend(points, count, learning_rate, time_left_s):  # noqa: E306 - the default
-            return adam_descent(cost, points, count, learning_rate, time_left_s)
-
+    descend = descend or functools.partial(adam_descent, cost)
     descent = descend(
         u[order[:starts]].clone(),
         steps,

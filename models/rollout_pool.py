@@ -17,7 +17,8 @@ Lifecycle: :class:`RolloutPool` starts its workers when it is made (forked where
 safe, in milliseconds; else spawned, a fresh interpreter each that imports torch and the
 models once, about 2-4 s, while the caller goes on: :func:`_default_start_method`);
 :meth:`RolloutPool.costs` sends each worker a contiguous share of the batch and
-gathers the costs in order; :meth:`RolloutPool.close` (or leaving its ``with`` block, or
+gathers the costs in order (:meth:`RolloutPool.descend`: gradient descent's Adam steps, each
+worker descending its share of the starts); :meth:`RolloutPool.close` (or leaving its ``with`` block, or
 the interpreter exiting) stops them. A model is sent to a worker once, the first time it
 is scored there, and is matched by identity afterwards: do not change a model's weights
 after its first plan on a pool. A problem (a plan's scene, goal and parameter space) is
@@ -46,7 +47,7 @@ from typing import Any
 
 import torch
 
-from models.optimisers import Descent
+from models.optimisers import Descent, adam_descent
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
 LOG = logging.getLogger(__name__)
@@ -89,7 +90,6 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
         other.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(threads)
-    from models.optimisers import adam_descent
     from models.planner import candidate_costs, predict  # imported here: a worker pays it at start
 
     models: collections.OrderedDict[int, Any] = collections.OrderedDict()
