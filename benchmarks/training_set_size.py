@@ -1,0 +1,210 @@
+"""Prediction error against the number of training episodes (the paper's appendix plot).
+
+For each model kind (default: the shipped reduced ``ours`` and the object-level baseline) and
+each training-set size N, trains a model on the first N training episodes with the shipped
+checkpoint's own configuration (read from ``models/checkpoints/{skill}_{kind}.pt``), the same
+seed and the same time budget, then evaluates every model on the test set as Table 1 does
+(the rollout's last frame, MSE in mm^2). The full training set is the shipped checkpoint
+itself (``executive train`` with the same settings on all of it). Trainings run ``--jobs`` at
+a time, one thread each, and print a line as each one ends.
+
+Usage::
+
+    python benchmarks/training_set_size.py --skill push [--sizes 30,60,120] [--kinds ours,object]
+        [--budget-s 600] [--jobs 2] [--out-dir out/training_size] [--floor-json PATH]
+        [--json PATH] [--figure PATH]
+
+``--floor-json``: the JSON of ``benchmarks/dynamics_noise_floor.py`` for the same skill,
+drawn as the floor line in the figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dynamics_noise_floor import save_outputs  # noqa: E402
+
+CHECKPOINTS = Path("models/checkpoints")
+
+
+def _train_one(job: dict) -> dict:
+    """Worker: one training run (one thread)."""
+    import torch
+
+    from models.training import train
+
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    figures = train(
+        job["data"],
+        skill=job["skill"],
+        kind=job["kind"],
+        out=job["out"],
+        seed=job["seed"],
+        time_budget_s=job["budget_s"],
+        max_episodes=job["episodes"],
+        progress=False,
+        **job["overrides"],
+    )
+    return {**job, "figures": figures, "wall_s": time.perf_counter() - started}
+
+
+def shipped_overrides(path: Path) -> dict:
+    """The model settings of a shipped checkpoint, as :func:`models.training.train` overrides."""
+    import torch
+
+    config = dict(torch.load(path, map_location="cpu", weights_only=False)["config"])
+    config.pop("variant", None)  # set by the kind
+    return config
+
+
+def size_figure(results: dict, floor_mm2: float | None, path: Path) -> None:
+    """MSE (log) against training episodes (log), one line per model kind (Pillow)."""
+    from PIL import Image, ImageDraw
+
+    colours = {
+        "ours": (220, 60, 50),
+        "object": (50, 120, 220),
+        "robocraft": (60, 170, 70),
+        "ours_full": (230, 150, 40),
+    }
+    sizes = sorted({n for per_size in results.values() for n in per_size})
+    values = [v for per_size in results.values() for v in per_size.values()] + (
+        [floor_mm2] if floor_mm2 else []
+    )
+    low, high = np.log10(min(values)) - 0.1, np.log10(max(values)) + 0.1
+    width_px, height_px, left_px, right_px, top_px, bottom_px = 520, 340, 60, 110, 30, 40
+    image = Image.new("RGB", (width_px, height_px), "white")
+    draw = ImageDraw.Draw(image)
+    plot_w, plot_h = width_px - left_px - right_px, height_px - top_px - bottom_px
+
+    def x_of(n: float) -> float:
+        span = np.log10(sizes[-1]) - np.log10(sizes[0]) or 1.0
+        return left_px + plot_w * (np.log10(n) - np.log10(sizes[0])) / span
+
+    def y_of(v: float) -> float:
+        return top_px + plot_h * (1 - (np.log10(v) - low) / (high - low))
+
+    draw.rectangle([left_px, top_px, left_px + plot_w, top_px + plot_h], outline=(200, 200, 200))
+    for decade in range(int(np.floor(low)), int(np.ceil(high)) + 1):
+        for mantissa in (1, 2, 5):
+            value = mantissa * 10.0**decade
+            if 10**low <= value <= 10**high:
+                y = y_of(value)
+                draw.line([(left_px, y), (left_px + plot_w, y)], fill=(235, 235, 235))
+                draw.text((6, y - 6), f"{value:g}", fill="black")
+    for n in sizes:
+        draw.text((x_of(n) - 8, top_px + plot_h + 6), str(n), fill="black")
+    draw.text((left_px + plot_w / 2 - 60, height_px - 18), "training episodes", fill="black")
+    draw.text((left_px, 8), "test MSE (mm^2, log) against training episodes", fill="black")
+    if floor_mm2:
+        y = y_of(floor_mm2)
+        draw.line([(left_px, y), (left_px + plot_w, y)], fill=(140, 140, 140), width=2)
+        draw.text((left_px + plot_w + 8, y - 6), "mass floor", fill=(120, 120, 120))
+    for k, (kind, per_size) in enumerate(results.items()):
+        points = [(x_of(n), y_of(per_size[n])) for n in sorted(per_size)]
+        colour = colours.get(kind, (0, 0, 0))
+        draw.line(points, fill=colour, width=2)
+        for x, y in points:
+            draw.ellipse([x - 3, y - 3, x + 3, y + 3], fill=colour)
+        draw.text((left_px + plot_w + 8, top_px + 16 * k), kind, fill=colour)
+    image.save(path)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--sizes", default="30,60,120", help="training-set sizes below the full set")
+    parser.add_argument("--kinds", default="ours,object")
+    parser.add_argument("--budget-s", type=float, default=600.0, help="time budget per training")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data", type=Path, help="training data (default data/SKILL/train)")
+    parser.add_argument("--test", type=Path, help="test data (default data/SKILL/test)")
+    parser.add_argument("--out-dir", type=Path, default=Path("out/training_size"))
+    parser.add_argument("--floor-json", type=Path)
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--figure", type=Path)
+    args = parser.parse_args()
+    kinds = [kind for kind in args.kinds.split(",") if kind]
+    sizes = sorted(int(size) for size in args.sizes.split(",") if size)
+    data = args.data or Path("data") / args.skill / "train"
+    test = args.test or Path("data") / args.skill / "test"
+    from models.dynamics_data import load_dataset
+
+    full = len(load_dataset(data, "train")[1])
+    if any(size >= full for size in sizes):
+        parser.error(
+            f"--sizes must lie below the full training set ({full} episodes: the shipped checkpoint)"
+        )
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for kind in kinds:
+        shipped = CHECKPOINTS / f"{args.skill}_{kind}.pt"
+        if not shipped.exists():
+            parser.error(f"no shipped checkpoint {shipped}")
+        overrides = shipped_overrides(shipped)
+        for size in sizes:
+            out = args.out_dir / f"{args.skill}_{kind}_{size}.pt"
+            jobs.append(dict(data=str(data), skill=args.skill, kind=kind, out=str(out), seed=args.seed,
+                             budget_s=args.budget_s, episodes=size, overrides=overrides))  # fmt: skip
+    print(
+        f"{len(jobs)} trainings, {args.jobs} at a time, one thread each, budget {args.budget_s:g} s each",
+        flush=True,
+    )
+    runs = {}
+    with get_context("spawn").Pool(args.jobs) as pool:
+        for done, result in enumerate(pool.imap_unordered(_train_one, jobs), 1):
+            figures = result["figures"]
+            runs[(result["kind"], result["episodes"])] = figures
+            print(f"[{done}/{len(jobs)}] {result['kind']} on {result['episodes']} episodes: {figures['epochs']} epochs, "
+                  f"{figures['train_time_s']:.0f} s, validation {figures['best_validation_loss']:.4f}", flush=True)  # fmt: skip
+    import torch
+
+    from models.evaluation import episode_errors
+    from models.training import load_model
+
+    episodes = load_dataset(test)[1]
+    results: dict[str, dict[int, float]] = {kind: {} for kind in kinds}
+    epochs: dict[tuple[str, int], int] = {}
+    for kind in kinds:
+        for size in [*sizes, full]:
+            path = (
+                args.out_dir / f"{args.skill}_{kind}_{size}.pt"
+                if size < full
+                else CHECKPOINTS / f"{args.skill}_{kind}.pt"
+            )
+            model = load_model(path, test_error=False)
+            with torch.no_grad():
+                results[kind][size] = float(np.mean([episode_errors(model, e).mse_mm2 for e in episodes]))
+            epochs[(kind, size)] = (
+                model.figures["epochs"] if hasattr(model, "figures") else runs[(kind, size)]["epochs"]
+            )
+    print(f"\n{args.skill}: test MSE (mm^2, {len(episodes)} test episodes) against training episodes "
+          f"(budget {args.budget_s:g} s, seed {args.seed}; {full}: the shipped checkpoint)")  # fmt: skip
+    print("| train episodes | " + " | ".join(f"{kind} MSE mm^2 (epochs)" for kind in kinds) + " |")
+    print("|---|" + "---|" * len(kinds))
+    for size in [*sizes, full]:
+        print(
+            f"| {size} | " + " | ".join(f"{results[k][size]:.1f} ({epochs[(k, size)]})" for k in kinds) + " |"
+        )
+    floor = json.loads(args.floor_json.read_text())["floor_mm2"]["mean"] if args.floor_json else None
+    if floor is not None:
+        print(f"(the outcome's variance over the hidden masses: {floor:.1f} mm^2)")
+    summary = {"skill": args.skill, "mse_mm2": results, "floor_mm2": floor, "budget_s": args.budget_s,
+               "epochs": {f"{k}_{n}": e for (k, n), e in epochs.items()}}  # fmt: skip
+    save_outputs(args.json, summary, args.figure, lambda path: size_figure(results, floor, path))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
