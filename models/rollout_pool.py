@@ -304,7 +304,8 @@ class RolloutPool:
                 self._send(
                     index, ("descend", model_token, problem_token, share, steps, learning_rate, time_left_s)
                 )
-            replies = [self._expect(index, "descend") for index in range(len(shares))]
+            # A worker starts no step after time_left_s, and one step is like one batch.
+            replies = [self._expect(index, "descend", time_left_s) for index in range(len(shares))]
         taken = min(len(reply.costs) for reply in replies)
         return Descent(
             torch.cat([reply.costs[:taken] for reply in replies], dim=1),
@@ -379,13 +380,15 @@ class RolloutPool:
                 else f"could not be reached ({type(error).__name__})",
             )
 
-    def _expect(self, index: int, kind: str):
+    def _expect(self, index: int, kind: str, extra_s: float = 0.0):
         """The payload of worker ``index``'s next reply, which must be ``kind``; any other
-        reply (an error), an exit or silence closes the pool: the pipes are out of step."""
+        reply (an error), an exit or silence closes the pool: the pipes are out of step.
+        ``extra_s``: seconds the reply may take beyond ``reply_timeout_s`` (a descent's)."""
         connection = self._connections[index]
+        timeout_s = self.reply_timeout_s + max(0.0, extra_s)
         try:
-            if not connection.poll(self.reply_timeout_s):
-                self._fail(index, f"did not answer within {self.reply_timeout_s:g} s")
+            if not connection.poll(timeout_s):
+                self._fail(index, f"did not answer within {timeout_s:g} s")
             reply_kind, payload = connection.recv()
         except (EOFError, OSError):
             self._processes[index].join(timeout=1.0)

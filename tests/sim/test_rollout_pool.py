@@ -9,6 +9,7 @@ plan to go on in-process with the same result.
 from __future__ import annotations
 
 import logging
+import time
 
 import pytest
 import torch
@@ -156,3 +157,19 @@ def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problem
     assert any("descending in the planning process" in record.getMessage() for record in caplog.records)
     alone = plan(model, problem, optimiser="gradient_descent", budget=budget, seed=3)
     assert pooled.parameters == alone.parameters and pooled.history == alone.history
+
+
+def test_a_descent_may_take_longer_than_one_batch_reply(problems):
+    """A worker's share of the Adam steps is one reply that takes many batches' time: it is
+    allowed the plan's time left on top of ``reply_timeout_s`` (here 25 steps against 1 s)."""
+    model, problem = problems["push"]
+    budget = Budget(samples=200, starts=4, time_limit_s=600)
+    with RolloutPool(2, reply_timeout_s=1.0) as pool:
+        pool.wait_ready()
+        started = time.perf_counter()
+        pooled = plan(model, problem, optimiser="gradient_descent", budget=budget, seed=4, pool=pool)
+        elapsed = time.perf_counter() - started
+        assert not pool.closed, pool.broken
+    assert len(pooled.history) == 1 + 25
+    if elapsed < 1.0:
+        pytest.skip("the whole plan took less than one reply's timeout: nothing shown")
