@@ -161,15 +161,16 @@ def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problem
 
 def test_a_descent_may_take_longer_than_one_batch_reply(problems):
     """A worker's share of the Adam steps is one reply that takes many batches' time: it is
-    allowed the plan's time left on top of ``reply_timeout_s`` (here 25 steps against 1 s)."""
+    allowed the time left on top of ``reply_timeout_s`` (here 30 steps against 0.5 s)."""
     model, problem = problems["push"]
-    budget = Budget(samples=200, starts=4, time_limit_s=600)
-    with RolloutPool(2, reply_timeout_s=1.0) as pool:
-        pool.wait_ready()
+    starts = _candidates(problem, 4, 7)
+    with RolloutPool(2) as pool:  # started and warmed with the default timeout
+        pool.costs(model, problem, starts)
+        pool.reply_timeout_s = 0.5
         started = time.perf_counter()
-        pooled = plan(model, problem, optimiser="gradient_descent", budget=budget, seed=4, pool=pool)
+        descent = pool.descend(model, problem, starts, 30, 0.05, 600.0)
         elapsed = time.perf_counter() - started
         assert not pool.closed, pool.broken
-    assert len(pooled.history) == 1 + 25
-    if elapsed < 1.0:
-        pytest.skip("the whole plan took less than one reply's timeout: nothing shown")
+    assert descent.costs.shape == (30, 4) and descent.points.shape == (30, 4, len(problem.space.names))
+    if elapsed < 0.5:
+        pytest.skip("the descent took less than one reply's timeout: nothing shown")
