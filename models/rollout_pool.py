@@ -263,18 +263,23 @@ class RolloutPool:
             return self._costs(model, problem, normalised)
 
     def _costs(self, model: torch.nn.Module, problem, normalised: torch.Tensor) -> torch.Tensor:
+        return torch.cat(self._scatter("costs", model, problem, normalised))
+
+    def _scatter(
+        self, kind: str, model, problem, rows: torch.Tensor, *arguments, extra_s: float = 0.0
+    ) -> list:
+        """Sends each worker a contiguous share of ``rows`` as a ``kind`` request (with the
+        model and the problem first where it lacks them) and gathers the replies in order.
+        Call with the lock held."""
         self._check_open()
         model_token = self._token_of_model(model)
         problem_token = self._token_of_problem(problem)
-        shares = [share for share in torch.tensor_split(normalised.detach(), self.workers) if len(share)]
+        shares = [share for share in torch.tensor_split(rows.detach(), self.workers) if len(share)]
         payloads: dict[str, bytes] = {}
         for index, share in enumerate(shares):
             self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
-            self._send(index, ("costs", model_token, problem_token, share))
-        replies = []
-        for index in range(len(shares)):
-            replies.append(self._expect(index, "costs"))
-        return torch.cat(replies)
+            self._send(index, (kind, model_token, problem_token, share, *arguments))
+        return [self._expect(index, kind, extra_s) for index in range(len(shares))]
 
     def descend(
         self,
@@ -294,18 +299,10 @@ class RolloutPool:
             RolloutPoolError: As :meth:`costs`.
         """
         with self._lock:
-            self._check_open()
-            model_token = self._token_of_model(model)
-            problem_token = self._token_of_problem(problem)
-            shares = [share for share in torch.tensor_split(starts.detach(), self.workers) if len(share)]
-            payloads: dict[str, bytes] = {}
-            for index, share in enumerate(shares):
-                self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
-                self._send(
-                    index, ("descend", model_token, problem_token, share, steps, learning_rate, time_left_s)
-                )
             # A worker starts no step after time_left_s, and one step is like one batch.
-            replies = [self._expect(index, "descend", time_left_s) for index in range(len(shares))]
+            replies = self._scatter(
+                "descend", model, problem, starts, steps, learning_rate, time_left_s, extra_s=time_left_s
+            )
         taken = min(len(reply.costs) for reply in replies)
         return Descent(
             torch.cat([reply.costs[:taken] for reply in replies], dim=1),
