@@ -4,8 +4,10 @@ For each model kind (default: the shipped reduced ``ours`` and the object-level 
 each training-set size N, trains a model on the first N training episodes with the shipped
 checkpoint's own configuration (read from ``models/checkpoints/{skill}_{kind}.pt``), the same
 seed and the same time budget, then evaluates every model on the test set as Table 1 does
-(the rollout's last frame, MSE in mm^2). The full training set is the shipped checkpoint
-itself (``executive train`` with the same settings on all of it). Trainings run ``--jobs`` at
+(the rollout's last frame, MSE in mm^2). On the default data the full training set is the
+shipped checkpoint itself (``executive train`` with the same settings on all of it); with
+``--data`` (a larger collection, e.g. ``executive collect --episodes 600``, which extends the
+300-episode set with the same draws) every size, up to that set's full count, is trained. Trainings run ``--jobs`` at
 a time, one thread each, and print a line as each one ends.
 
 Usage::
@@ -142,10 +144,14 @@ def main() -> int:
     from models.dynamics_data import load_dataset
 
     full = len(load_dataset(data, "train")[1])
-    if any(size >= full for size in sizes):
+    shipped_full = args.data is None  # the default data: its full set is the shipped checkpoint
+    if shipped_full and any(size >= full for size in sizes):
         parser.error(
             f"--sizes must lie below the full training set ({full} episodes: the shipped checkpoint)"
         )
+    if any(size > full for size in sizes):
+        parser.error(f"--sizes must not exceed the training set ({full} episodes)")
+    rows = [*sizes, full] if shipped_full else sizes
     args.out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
     for kind in kinds:
@@ -177,11 +183,11 @@ def main() -> int:
     results: dict[str, dict[int, float]] = {kind: {} for kind in kinds}
     epochs: dict[tuple[str, int], int] = {}
     for kind in kinds:
-        for size in [*sizes, full]:
+        for size in rows:
             path = (
-                args.out_dir / f"{args.skill}_{kind}_{size}.pt"
-                if size < full
-                else CHECKPOINTS / f"{args.skill}_{kind}.pt"
+                CHECKPOINTS / f"{args.skill}_{kind}.pt"
+                if shipped_full and size == full
+                else args.out_dir / f"{args.skill}_{kind}_{size}.pt"
             )
             model = load_model(path, test_error=False)
             with torch.no_grad():
@@ -190,10 +196,11 @@ def main() -> int:
                 model.figures["epochs"] if hasattr(model, "figures") else runs[(kind, size)]["epochs"]
             )
     print(f"\n{args.skill}: test MSE (mm^2, {len(episodes)} test episodes) against training episodes "
-          f"(budget {args.budget_s:g} s, seed {args.seed}; {full}: the shipped checkpoint)")  # fmt: skip
+          f"(budget {args.budget_s:g} s, seed {args.seed}; {data}"
+          f"{f'; {full}: the shipped checkpoint' if shipped_full else ''})")  # fmt: skip
     print("| train episodes | " + " | ".join(f"{kind} MSE mm^2 (epochs)" for kind in kinds) + " |")
     print("|---|" + "---|" * len(kinds))
-    for size in [*sizes, full]:
+    for size in rows:
         print(
             f"| {size} | " + " | ".join(f"{results[k][size]:.1f} ({epochs[(k, size)]})" for k in kinds) + " |"
         )
