@@ -44,6 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from executive import collect  # noqa: E402
 from executive.config.loading import load_cell  # noqa: E402
+from models.evaluation import bootstrap_mean  # noqa: E402
 from models.metrics import mse_mm2  # noqa: E402
 
 COLLECTION_CELL = "cell_configs/collection.yaml"
@@ -80,13 +81,6 @@ def replicate(task: tuple) -> dict:
     record = collect._run_episode(plan, before_skill=DensityRedraw(unit) if unit is not None else None)
     final = record["object_particles"][-1] if record["status"] == "ok" else None
     return {"index": plan.index, "replicate": number, "reason": record["reason"], "final": final}
-
-
-def bootstrap_interval(values: np.ndarray, seed: int = 0, draws: int = 10000) -> tuple[float, float]:
-    """95 % percentile bootstrap interval of the mean."""
-    rng = np.random.default_rng(seed)
-    means = values[rng.integers(0, len(values), size=(draws, len(values)))].mean(axis=1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
 
 
 def model_errors(skill: str, episodes: list, checkpoint_dir: Path) -> dict[str, dict[int, float]]:
@@ -219,7 +213,7 @@ def main() -> int:
     kept = [recorded[row["index"]] for row in rows]
     errors = model_errors(args.skill, kept, args.checkpoint_dir)
     floor = np.array([row["floor_mm2"] for row in rows])
-    low, high = bootstrap_interval(floor)
+    _, low, high = bootstrap_mean(floor)
     replayed = np.array([row["replay_mse_mm2"] for row in rows])
     print(f"\n{args.skill}: {len(rows)} episodes with {args.replicates} replicates each; replicate 0 (the recorded "
           f"densities) against the recorded outcome: largest particle difference {max(determinism_m) * 1000:.3g} mm; "
@@ -232,7 +226,7 @@ def main() -> int:
                "models": {}, "per_episode": rows, "skipped": reasons}  # fmt: skip
     for kind, per_episode in errors.items():
         values = np.array([per_episode[row["index"]] for row in rows])
-        m_low, m_high = bootstrap_interval(values)
+        _, m_low, m_high = bootstrap_mean(values)
         print(
             f"| {kind} | {values.mean():.1f} [{m_low:.1f}, {m_high:.1f}] | {floor.mean() / values.mean():.2f} |"
         )

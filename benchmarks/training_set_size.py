@@ -167,11 +167,9 @@ def main() -> int:
         f"{len(jobs)} trainings, {args.jobs} at a time, one thread each, budget {args.budget_s:g} s each",
         flush=True,
     )
-    runs = {}
     with get_context("spawn").Pool(args.jobs) as pool:
         for done, result in enumerate(pool.imap_unordered(_train_one, jobs), 1):
             figures = result["figures"]
-            runs[(result["kind"], result["episodes"])] = figures
             print(f"[{done}/{len(jobs)}] {result['kind']} on {result['episodes']} episodes: {figures['epochs']} epochs, "
                   f"{figures['train_time_s']:.0f} s, validation {figures['best_validation_loss']:.4f}", flush=True)  # fmt: skip
     import torch
@@ -192,9 +190,7 @@ def main() -> int:
             model = load_model(path, test_error=False)
             with torch.no_grad():
                 results[kind][size] = float(np.mean([episode_errors(model, e).mse_mm2 for e in episodes]))
-            epochs[(kind, size)] = (
-                model.figures["epochs"] if hasattr(model, "figures") else runs[(kind, size)]["epochs"]
-            )
+            epochs[(kind, size)] = model.figures["epochs"]  # load_model attaches the training run
     print(f"\n{args.skill}: test MSE (mm^2, {len(episodes)} test episodes) against training episodes "
           f"(budget {args.budget_s:g} s, seed {args.seed}; {data}"
           f"{f'; {full}: the shipped checkpoint' if shipped_full else ''})")  # fmt: skip

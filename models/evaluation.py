@@ -89,8 +89,13 @@ def paired_bootstrap(
     first: np.ndarray, second: np.ndarray, *, samples: int = 10_000, seed: int = 0
 ) -> tuple[float, float, float]:
     """Mean of ``first - second`` over paired episodes with a 95 % bootstrap interval."""
-    differences = np.asarray(first) - np.asarray(second)
+    return bootstrap_mean(np.asarray(first) - np.asarray(second), samples=samples, seed=seed)
+
+
+def bootstrap_mean(values: np.ndarray, *, samples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """Mean of ``values`` (one per episode) with a 95 % percentile bootstrap interval."""
+    values = np.asarray(values)
     rng = np.random.default_rng(seed)
-    means = differences[rng.integers(0, len(differences), size=(samples, len(differences)))].mean(axis=1)
+    means = values[rng.integers(0, len(values), size=(samples, len(values)))].mean(axis=1)
     low, high = np.percentile(means, [2.5, 97.5])
-    return float(differences.mean()), float(low), float(high)
+    return float(values.mean()), float(low), float(high)
