@@ -9,13 +9,15 @@ machine, where the same plan's absolute time varies by a third between runs.
 ``--reference`` also runs each checkpoint on the reference message passing (every edge of
 the last round, one operator per step: :func:`bench_planning.reference_path`), so one run
 gives the speed-up of the fused path. ``--optimiser`` picks another optimiser; ``--starts 16,32`` runs each
-variant with each number of gradient-descent starts (``Budget.starts``). Repeat r
+variant with each number of gradient-descent starts (``Budget.starts``), ``--descent-shares 0.5,0.2``
+with each share of the samples spent on its steps (``Budget.descent_share``). Repeat r
 plans with seed r: fresh candidates, so fresh graph shapes, as in a run.
 
 Usage::
 
     python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
-        [--reference] [--optimiser cem|random_shooting|gradient_descent] [--workers 2] [--starts 16,32]
+        [--reference] [--optimiser cem|random_shooting|gradient_descent] [--workers 2 [--pool-only]]
+        [--starts 16,32] [--descent-shares 0.5,0.2]
 """
 
 from __future__ import annotations
@@ -56,13 +58,20 @@ def main() -> int:
     parser.add_argument(
         "--workers", type=int, default=0, help="also each checkpoint on a rollout pool of this many processes"
     )
+    parser.add_argument("--pool-only", action="store_true", help="with --workers: only the pool variants")
     parser.add_argument(
         "--starts",
         default="",
         help="comma-separated gradient-descent starts, each a variant (default: Budget's)",
     )
+    parser.add_argument(
+        "--descent-shares",
+        default="",
+        help="comma-separated gradient-descent shares of the samples, each a variant (default: Budget's)",
+    )
     args = parser.parse_args()
     starts = [int(value) for value in args.starts.split(",") if value] or [Budget().starts]
+    shares = [float(value) for value in args.descent_shares.split(",") if value] or [Budget().descent_share]
     pool = RolloutPool(args.workers) if args.workers else None
     torch.set_num_threads(args.threads)
     cell = load_cell(args.cell)
@@ -87,13 +96,24 @@ def main() -> int:
         ]
     pools: list[RolloutPool | None] = [None] * len(models)
     if pool is not None:
-        names += [f"{name} ({args.workers} workers)" for name in names]
-        models, problems, pools = models * 2, problems * 2, pools + [pool] * len(models)
+        names = (
+            [f"{name} ({args.workers} workers)" for name in names]
+            if args.pool_only
+            else (names + [f"{name} ({args.workers} workers)" for name in names])
+        )
+        copies = 1 if args.pool_only else 2
+        models, problems = models * copies, problems * copies
+        pools = [pool] * len(models) if args.pool_only else pools + [pool] * len(pools)
         pool.wait_ready()
     if len(starts) > 1:
         names = [f"{name} ({count} starts)" for count in starts for name in names]
         models, problems, pools = models * len(starts), problems * len(starts), pools * len(starts)
     variant_starts = [count for count in starts for _ in range(len(models) // len(starts))]
+    if len(shares) > 1:
+        names = [f"{name} (descent share {share:g})" for share in shares for name in names]
+        models, problems, pools = models * len(shares), problems * len(shares), pools * len(shares)
+        variant_starts = variant_starts * len(shares)
+    variant_shares = [share for share in shares for _ in range(len(models) // len(shares))]
     times: list[list[float]] = [[] for _ in models]
     for repeat in range(args.repeats):
         for index, (model, problem) in enumerate(zip(models, problems)):
@@ -102,7 +122,13 @@ def main() -> int:
                 model,
                 problem,
                 optimiser=args.optimiser,
-                budget=Budget(samples=1000, iterations=5, time_limit_s=600, starts=variant_starts[index]),
+                budget=Budget(
+                    samples=1000,
+                    iterations=5,
+                    time_limit_s=600,
+                    starts=variant_starts[index],
+                    descent_share=variant_shares[index],
+                ),
                 seed=repeat,
                 pool=pools[index],
             )

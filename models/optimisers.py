@@ -37,15 +37,23 @@ class Budget:
 
     Attributes:
         samples: Candidate evaluations in total.
-        iterations: CEM iterations (gradient descent's steps follow from ``samples`` and
-            ``starts``: half the samples are its random batch, the rest its steps x starts).
+        iterations: CEM iterations (gradient descent's steps follow from ``samples``,
+            ``descent_share`` and ``starts``).
         time_limit_s: Stop starting new batches after this long (the best so far is kept).
         elite_fraction: CEM's elite share of each iteration.
         starts: Gradient descent's parallel starts. 32: a step's forward and backward pass
-            is latency-bound at these sizes, so 32 starts x 15 steps took 1.4-1.5x less time
-            than 16 x 31 and found costs as low or lower in 8 of 9 plans (2026-12-13,
-            shelf_035 seeds 0-2 of each skill, the shipped models on a 2-worker pool).
+            is latency-bound at these sizes, so 32 starts x 15 steps took 1.4-1.5x less
+            time than 16 x 31 (both at a descent share of 0.5) and found costs as low or
+            lower in 8 of 9 plans (2026-12-13, shelf_035 seeds 0-2 of each skill, the
+            shipped models on a 2-worker pool).
         learning_rate: Gradient descent's step size (normalised units).
+        descent_share: Gradient descent's share of ``samples`` spent on its steps x starts
+            (the rest is its random batch, scored without a gradient). 0.2 (6 steps of 32
+            starts in 1,000): a candidate with a gradient costs 2.2-2.5x one without (the
+            backward pass costs about what the forward does), and on 18 plans (shelf_035 seeds
+            0-5 of each skill, the shipped models on a 2-worker pool, 2026-12-13) 0.2 found
+            costs within 1 % of 0.5's on average (within -5 to +6 % per plan) in 1.5x less
+            time; 0.1 was 0.7-2 % worse, random shooting alone 2.6-4.5 % worse.
     """
 
     samples: int = 1000
@@ -54,6 +62,11 @@ class Budget:
     elite_fraction: float = 0.1
     starts: int = 32
     learning_rate: float = 0.05
+    descent_share: float = 0.2
+
+    def __post_init__(self):
+        if not 0 < self.descent_share < 1:
+            raise ValueError(f"descent_share must lie in (0, 1), got {self.descent_share}")
 
 
 @dataclass(frozen=True)
@@ -265,7 +278,7 @@ def gradient_descent(
     """
     started = time.perf_counter()
     starts = max(1, min(budget.starts, budget.samples // 2))
-    initial_count = max(starts, budget.samples // 2)
+    initial_count = max(starts, budget.samples - round(budget.samples * budget.descent_share))
     u = random_candidates(initial_count, dimension, generator, prior, first=True)
     with torch.no_grad():
         costs = cost(u)

@@ -34,6 +34,27 @@ def test_cem_and_gradient_descent_beat_random_shooting_on_the_same_budget():
     assert costs["gradient_descent"] < costs["random_shooting"]
 
 
+@pytest.mark.parametrize(("share", "random_batch", "steps"), [(0.5, 500, 15), (0.2, 800, 6)])
+def test_gradient_descent_spends_its_descent_share_on_steps(share, random_batch, steps):
+    calls = []
+
+    def counted(u):
+        calls.append((len(u), torch.is_grad_enabled() and u.requires_grad))
+        return quadratic(u)
+
+    budget = Budget(samples=1000, starts=32, descent_share=share)
+    result = optimise("gradient_descent", counted, 4, budget, torch.Generator().manual_seed(0))
+    assert calls == [(random_batch, False)] + [(32, True)] * steps
+    assert result.evaluated == random_batch + 32 * steps <= budget.samples
+    assert len(result.history) == 1 + steps
+
+
+@pytest.mark.parametrize("share", [0.0, 1.0, -0.1])
+def test_a_descent_share_outside_0_1_is_refused(share):
+    with pytest.raises(ValueError, match=f"descent_share must lie in \\(0, 1\\), got {share}"):
+        Budget(descent_share=share)
+
+
 def test_results_stay_in_the_box():
     def edge(u):  # optimum outside the box: the best is on its boundary
         return ((u - 3.0) ** 2).sum(-1)
