@@ -51,9 +51,9 @@ class Budget:
             (the rest is its random batch, scored without a gradient). 0.2 (6 steps of 32
             starts in 1,000): a candidate with a gradient costs 2.2-2.5x one without (the
             backward pass costs about what the forward does), and on 18 plans (shelf_035 seeds
-            0-5 of each skill, the shipped models on a 2-worker pool, 2026-12-13) 0.2 found
-            costs within 1 % of 0.5's on average (within -5 to +6 % per plan) in 1.5x less
-            time; 0.1 was 0.7-2 % worse, random shooting alone 2.6-4.5 % worse.
+            0-5 of each skill, the shipped models on a 2-worker pool, no prior, 2026-12-13)
+            0.2 found costs within 1 % of 0.5's on average (within -5 to +6 % per plan) in
+            1.5x less time; 0.1 was 0.7-2 % worse, random shooting alone 2.6-4.5 % worse.
     """
 
     samples: int = 1000
