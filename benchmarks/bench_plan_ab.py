@@ -96,14 +96,12 @@ def main() -> int:
         ]
     pools: list[RolloutPool | None] = [None] * len(models)
     if pool is not None:
-        names = (
-            [f"{name} ({args.workers} workers)" for name in names]
-            if args.pool_only
-            else (names + [f"{name} ({args.workers} workers)" for name in names])
-        )
-        copies = 1 if args.pool_only else 2
-        models, problems = models * copies, problems * copies
-        pools = [pool] * len(models) if args.pool_only else pools + [pool] * len(pools)
+        pooled = [f"{name} ({args.workers} workers)" for name in names]
+        if args.pool_only:
+            names, pools = pooled, [pool] * len(models)
+        else:
+            names, pools = names + pooled, pools + [pool] * len(models)
+            models, problems = models * 2, problems * 2
         pool.wait_ready()
     if len(starts) > 1:
         names = [f"{name} ({count} starts)" for count in starts for name in names]
