@@ -1,23 +1,26 @@
 """A/B of planning speed between checkpoints of one skill, in one process.
 
-Alternates plans of 1,000 candidates (CEM by default: 5 x 200, no prior) between the checkpoints, each
-loaded as the executive plans (:func:`models.training.load_planning_model`), on shelf_035
-seed 0 (transport after the heuristic push); prints each one's median and its speed against
-the first. Alternating in one process keeps the ratios meaningful on a shared, noisy
-machine, where the same plan's absolute time varies by a third between runs.
+Alternates plans of 1,000 candidates (CEM by default: 5 x 200; no prior unless ``--prior
+heuristic``) between the checkpoints, each loaded as the executive plans
+(:func:`models.training.load_planning_model`), on shelf_035 seed 0 (transport after the
+heuristic push); prints each plan's time and cost (the plan's, and the search's best before
+the prior's trust margin), each variant's median and its speed against the first.
+Alternating in one process keeps the ratios meaningful on a shared, noisy machine, where the
+same plan's absolute time varies by a third between runs.
 
 ``--reference`` also runs each checkpoint on the reference message passing (every edge of
 the last round, one operator per step: :func:`bench_planning.reference_path`), so one run
-gives the speed-up of the fused path. ``--optimiser`` picks another optimiser; ``--starts 16,32`` runs each
-variant with each number of gradient-descent starts (``Budget.starts``), ``--descent-shares 0.5,0.2``
-with each share of the samples spent on its steps (``Budget.descent_share``). Repeat r
-plans with seed r: fresh candidates, so fresh graph shapes, as in a run.
+gives the speed-up of the fused path. ``--optimiser`` picks another optimiser; ``--starts
+16,32`` runs each variant with each number of gradient-descent starts (``Budget.starts``),
+``--descent-shares 0.5,0.2`` with each share of the samples spent on its steps
+(``Budget.descent_share``). Repeat r plans with seed r: fresh candidates, so fresh graph
+shapes, as in a run.
 
 Usage::
 
     python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
         [--reference] [--optimiser cem|random_shooting|gradient_descent] [--workers 2 [--pool-only]]
-        [--starts 16,32] [--descent-shares 0.5,0.2]
+        [--starts 16,32] [--descent-shares 0.5,0.2] [--prior none|heuristic]
 """
 
 from __future__ import annotations
@@ -60,6 +63,12 @@ def main() -> int:
     )
     parser.add_argument("--pool-only", action="store_true", help="with --workers: only the pool variants")
     parser.add_argument(
+        "--prior",
+        default="none",
+        choices=["none", "heuristic"],
+        help="plan around the cell's heuristic prior",
+    )
+    parser.add_argument(
         "--starts",
         default="",
         help="comma-separated gradient-descent starts, each a variant (default: Budget's)",
@@ -90,10 +99,11 @@ def main() -> int:
                 for path in args.checkpoints
                 for network in (load_planning_model(path), reference_path(load_planning_model(path)))
             ]
-        problems = [
-            SkillPlanner(cell, skills, demonstration, {args.skill: model}).problem(args.skill, scene).problem
-            for model in models
-        ]
+        planners = [SkillPlanner(cell, skills, demonstration, {args.skill: model}) for model in models]
+        parts = [planner.problem(args.skill, scene) for planner in planners]
+        problems = [part.problem for part in parts]
+        # The cell's prior (the heuristic, its share of the samples, its trust margin) or none.
+        priors = [planner.prior(part, args.prior) for planner, part in zip(planners, parts)]
     pools: list[RolloutPool | None] = [None] * len(models)
     if pool is not None:
         pooled = [f"{name} ({args.workers} workers)" for name in names]
@@ -101,15 +111,17 @@ def main() -> int:
             names, pools = pooled, [pool] * len(models)
         else:
             names, pools = names + pooled, pools + [pool] * len(models)
-            models, problems = models * 2, problems * 2
+            models, problems, priors = models * 2, problems * 2, priors * 2
         pool.wait_ready()
     if len(starts) > 1:
         names = [f"{name} ({count} starts)" for count in starts for name in names]
         models, problems, pools = models * len(starts), problems * len(starts), pools * len(starts)
+        priors = priors * len(starts)
     variant_starts = [count for count in starts for _ in range(len(models) // len(starts))]
     if len(shares) > 1:
         names = [f"{name} (descent share {share:g})" for share in shares for name in names]
         models, problems, pools = models * len(shares), problems * len(shares), pools * len(shares)
+        priors = priors * len(shares)
         variant_starts = variant_starts * len(shares)
     variant_shares = [share for share in shares for _ in range(len(models) // len(shares))]
     times: list[list[float]] = [[] for _ in models]
@@ -128,11 +140,12 @@ def main() -> int:
                     descent_share=variant_shares[index],
                 ),
                 seed=repeat,
+                prior=priors[index],
                 pool=pools[index],
             )
             times[index].append(time.perf_counter() - started)
             print(
-                f"repeat {repeat + 1}/{args.repeats} {names[index]}: {times[index][-1]:.2f} s, cost {result.cost:.4g}",
+                f"repeat {repeat + 1}/{args.repeats} {names[index]}: {times[index][-1]:.2f} s, cost {result.cost:.4g} (search's best {result.history[-1]:.4g})",
                 flush=True,
             )
     base = statistics.median(times[0])

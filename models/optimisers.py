@@ -54,6 +54,7 @@ class Budget:
             0-5 of each skill, the shipped models on a 2-worker pool, no prior, 2026-12-13)
             0.2 found costs within 1 % of 0.5's on average (within -5 to +6 % per plan) in
             1.5x less time; 0.1 was 0.7-2 % worse, random shooting alone 2.6-4.5 % worse.
+            Around the cells' heuristic prior: within 2 % per skill (geometric means).
     """
 
     samples: int = 1000
