@@ -26,6 +26,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import sys
 import time
@@ -104,52 +105,33 @@ def main() -> int:
         problems = [part.problem for part in parts]
         # The cell's prior (the heuristic, its share of the samples, its trust margin) or none.
         priors = [planner.prior(part, args.prior) for planner, part in zip(planners, parts)]
-    pools: list[RolloutPool | None] = [None] * len(models)
+    # One variant per (descent share, starts, in-process or pool, checkpoint), in that nesting.
+    placements = [None] if pool is None else ([pool] if args.pool_only else [None, pool])
+    variants = []
+    for share, count, where in itertools.product(shares, starts, placements):
+        for name, model, problem, prior in zip(names, models, problems, priors):
+            label = name + (f" ({args.workers} workers)" if where is not None else "")
+            label += f" ({count} starts)" if len(starts) > 1 else ""
+            label += f" (descent share {share:g})" if len(shares) > 1 else ""
+            budget = Budget(samples=1000, iterations=5, time_limit_s=600, starts=count, descent_share=share)
+            variants.append((label, model, problem, prior, where, budget))
     if pool is not None:
-        pooled = [f"{name} ({args.workers} workers)" for name in names]
-        if args.pool_only:
-            names, pools = pooled, [pool] * len(models)
-        else:
-            names, pools = names + pooled, pools + [pool] * len(models)
-            models, problems, priors = models * 2, problems * 2, priors * 2
         pool.wait_ready()
-    if len(starts) > 1:
-        names = [f"{name} ({count} starts)" for count in starts for name in names]
-        models, problems, pools = models * len(starts), problems * len(starts), pools * len(starts)
-        priors = priors * len(starts)
-    variant_starts = [count for count in starts for _ in range(len(models) // len(starts))]
-    if len(shares) > 1:
-        names = [f"{name} (descent share {share:g})" for share in shares for name in names]
-        models, problems, pools = models * len(shares), problems * len(shares), pools * len(shares)
-        priors = priors * len(shares)
-        variant_starts = variant_starts * len(shares)
-    variant_shares = [share for share in shares for _ in range(len(models) // len(shares))]
-    times: list[list[float]] = [[] for _ in models]
+    times: list[list[float]] = [[] for _ in variants]
     for repeat in range(args.repeats):
-        for index, (model, problem) in enumerate(zip(models, problems)):
+        for index, (label, model, problem, prior, where, budget) in enumerate(variants):
             started = time.perf_counter()
             result = plan(
-                model,
-                problem,
-                optimiser=args.optimiser,
-                budget=Budget(
-                    samples=1000,
-                    iterations=5,
-                    time_limit_s=600,
-                    starts=variant_starts[index],
-                    descent_share=variant_shares[index],
-                ),
-                seed=repeat,
-                prior=priors[index],
-                pool=pools[index],
+                model, problem, optimiser=args.optimiser, budget=budget, seed=repeat, prior=prior, pool=where
             )
             times[index].append(time.perf_counter() - started)
             print(
-                f"repeat {repeat + 1}/{args.repeats} {names[index]}: {times[index][-1]:.2f} s, cost {result.cost:.4g} (search's best {result.history[-1]:.4g})",
+                f"repeat {repeat + 1}/{args.repeats} {label}: {times[index][-1]:.2f} s, "
+                f"cost {result.cost:.4g} (search's best {result.history[-1]:.4g})",
                 flush=True,
             )
     base = statistics.median(times[0])
-    for name, runs in zip(names, times):
+    for (name, *_), runs in zip(variants, times):
         median = statistics.median(runs)
         print(f"{name}: median {median:.2f} s per {args.optimiser} plan of 1000 ({', '.join(f'{t:.2f}' for t in runs)}), "
               f"{base / median:.2f}x the first")  # fmt: skip
