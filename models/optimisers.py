@@ -278,8 +278,9 @@ def gradient_descent(
     workers, with the same result).
     """
     started = time.perf_counter()
-    starts = max(1, min(budget.starts, budget.samples // 2))
-    initial_count = max(starts, budget.samples - round(budget.samples * budget.descent_share))
+    descent_samples = max(1, round(budget.samples * budget.descent_share))
+    starts = min(budget.starts, descent_samples)  # a step of more starts would overrun the budget
+    initial_count = max(starts, budget.samples - descent_samples)
     u = random_candidates(initial_count, dimension, generator, prior, first=True)
     with torch.no_grad():
         costs = cost(u)

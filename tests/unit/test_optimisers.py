@@ -49,6 +49,13 @@ def test_gradient_descent_spends_its_descent_share_on_steps(share, random_batch,
     assert len(result.history) == 1 + steps
 
 
+@pytest.mark.parametrize("samples", [100, 150, 300])
+def test_a_small_budget_is_not_overrun_by_a_step_of_every_start(samples):
+    budget = Budget(samples=samples, starts=32, descent_share=0.2)  # 20-60 descent samples
+    result = optimise("gradient_descent", quadratic, 4, budget, torch.Generator().manual_seed(0))
+    assert result.evaluated <= samples
+
+
 @pytest.mark.parametrize("share", [0.0, 1.0, -0.1])
 def test_a_descent_share_outside_0_1_is_refused(share):
     with pytest.raises(ValueError, match=f"descent_share must lie in \\(0, 1\\), got {share}"):
