@@ -241,13 +241,21 @@ def adam_descent(
     other's rows) and Adam's update is elementwise, so the starts may be split between
     processes and each share descended apart (:meth:`models.rollout_pool.RolloutPool.descend`):
     the same steps. Starts no new step after ``time_left_s``.
+
+    The last step only scores its points, without a gradient: the update after it would
+    never be scored, so its backward pass would be wasted.
     """
     deadline = time.perf_counter() + time_left_s
     variables = starts.detach().clone().requires_grad_(True)
     optimiser = torch.optim.Adam([variables], lr=learning_rate)
     costs, points = [], []
-    for _ in range(steps):
+    for step in range(steps):
         if time.perf_counter() > deadline:
+            break
+        if step == steps - 1:
+            with torch.no_grad():
+                costs.append(cost(variables.detach()).clone())
+            points.append(variables.detach().clone())
             break
         step_costs = cost(variables)
         costs.append(step_costs.detach().clone())

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from models.optimisers import OPTIMISERS, Budget, Prior, optimise, random_candidates
+from models.optimisers import OPTIMISERS, Budget, Prior, adam_descent, optimise, random_candidates
 
 OPTIMUM = torch.tensor([0.3, -0.5, 0.7, 0.1], dtype=torch.float64)
 
@@ -44,9 +44,26 @@ def test_gradient_descent_spends_its_descent_share_on_steps(share, random_batch,
 
     budget = Budget(samples=1000, starts=32, descent_share=share)
     result = optimise("gradient_descent", counted, 4, budget, torch.Generator().manual_seed(0))
-    assert calls == [(random_batch, False)] + [(32, True)] * steps
+    # The last step only scores its points: the update after it would never be scored.
+    assert calls == [(random_batch, False)] + [(32, True)] * (steps - 1) + [(32, False)]
     assert result.evaluated == random_batch + 32 * steps <= budget.samples
     assert len(result.history) == 1 + steps
+
+
+def test_adam_descent_scores_the_same_points_as_a_full_adam_loop():
+    starts = torch.rand(8, 4, generator=torch.Generator().manual_seed(3), dtype=torch.float64) * 2 - 1
+    descent = adam_descent(quadratic, starts, 5, 0.05, 60.0)
+    variables = starts.clone().requires_grad_(True)
+    adam = torch.optim.Adam([variables], lr=0.05)
+    for step in range(5):
+        costs = quadratic(variables)
+        assert torch.equal(descent.points[step], variables.detach())
+        assert torch.equal(descent.costs[step], costs.detach())
+        adam.zero_grad()
+        costs.sum().backward()
+        adam.step()
+        with torch.no_grad():
+            variables.clamp_(-1, 1)
 
 
 @pytest.mark.parametrize("samples", [100, 150, 300])
