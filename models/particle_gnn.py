@@ -25,7 +25,15 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from models.graph import DYNAMIC, GRIPPER, OBJECT_GRIPPER, RELATIONS, STATIC, build_edges_blocked
+from models.graph import (
+    DYNAMIC,
+    GRIPPER,
+    GRIPPER_OBJECT,
+    OBJECT_GRIPPER,
+    RELATIONS,
+    STATIC,
+    build_edges_blocked,
+)
 from models.message_passing import MessagePassingNetwork
 from models.rigid import rigidify
 from models.transitions import TransitionBatch
@@ -173,22 +181,25 @@ class ParticleGNN(MessagePassingNetwork):
             dynamic_static=config.variant == "ours",
         )
         # Edge features from the particles' real positions (node order: dynamic, static, gripper).
+        # NB: gathers by index_select and the relation's radius and one-hot code by a row of a
+        # small table, not advanced indexing, torch.where and one_hot: the same values, in a
+        # third of the time (these passes over the edges were 10 % of a transport plan).
         nodes = d + s + g
         flat_positions = positions.reshape(b * nodes, 3)
-        radius = (
-            torch.where(edges.relation >= 3, config.gripper_radius_m, config.object_radius_m)
-            .to(dtype)
-            .unsqueeze(-1)
+        first_node = edges.batch * nodes
+        relative = flat_positions.index_select(0, first_node + edges.receivers)
+        relative = relative - flat_positions.index_select(0, first_node + edges.senders)
+        radius = torch.tensor(
+            [config.object_radius_m] * GRIPPER_OBJECT + [config.gripper_radius_m] * (RELATIONS - GRIPPER_OBJECT),
+            dtype=dtype,
+            device=device,
         )
-        relative = (
-            flat_positions[edges.batch * nodes + edges.receivers]
-            - flat_positions[edges.batch * nodes + edges.senders]
-        ) / radius
+        relative = relative / radius.index_select(0, edges.relation).unsqueeze(-1)
         edge_features = torch.cat(
             [
                 relative,
                 relative.norm(dim=-1, keepdim=True),
-                nn.functional.one_hot(edges.relation, RELATIONS).to(dtype),
+                torch.eye(RELATIONS, dtype=dtype, device=device).index_select(0, edges.relation),
             ],
             dim=-1,
         )
@@ -197,15 +208,15 @@ class ParticleGNN(MessagePassingNetwork):
         statics = 1 if shared_static else s
         graph_nodes = d + statics + g
         static_any = static_valid.any(dim=1, keepdim=True) if shared_static else static_valid  # (B, statics)
-
-        def compact(index: torch.Tensor) -> torch.Tensor:
-            """Node index within a graph of (dynamic, static, gripper) -> the graph's node."""
-            if not shared_static:
-                return index
-            return torch.where(index < d, index, torch.where(index < d + s, d, index - s + 1))
-
-        receivers = edges.batch * graph_nodes + compact(edges.receivers)
-        senders = edges.batch * graph_nodes + compact(edges.senders)
+        # Node index within a graph of (dynamic, static, gripper) -> the graph's node: every
+        # static particle is the one shared static node.
+        compact = torch.arange(nodes, device=device)
+        if shared_static:
+            compact[d : d + s] = d
+            compact[d + s :] -= s - 1
+        first_graph_node = edges.batch * graph_nodes
+        receivers = first_graph_node + compact.index_select(0, edges.receivers)
+        senders = first_graph_node + compact.index_select(0, edges.senders)
         kind = torch.cat(
             [
                 torch.full((d,), DYNAMIC, device=device),
