@@ -113,14 +113,43 @@ def build_edges(
 
 
 def _nearest(distance: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(batch, row, column) of the k nearest finite entries per row of (B, R, C) distances."""
-    k = min(k, distance.shape[-1])
-    if k == 0 or distance.shape[1] == 0:
+    """(batch, row, column) of the k nearest finite entries per row of (B, R, C) distances,
+    ordered by batch, row, then distance (``torch.topk``'s order).
+
+    NB: ``topk`` costs about 10 ns per entry here (CPU), whether or not it is finite, so
+    it runs only on the rows with a finite entry (a radius leaves most rows of the gripper
+    relations empty): each row's result is its own, so the edges are the same, in the same
+    order.
+    """
+    batch, rows, columns = distance.shape
+    k = min(k, columns)
+    if k == 0 or rows == 0 or batch == 0:
         empty = torch.zeros(0, dtype=torch.long, device=distance.device)
         return empty, empty, empty
-    nearest, columns = torch.topk(distance, k, dim=-1, largest=False)
-    batch_index, row_index, slot = torch.isfinite(nearest).nonzero(as_tuple=True)
-    return batch_index, row_index, columns[batch_index, row_index, slot]
+    flat = distance.reshape(batch * rows, columns)
+    reached = (flat.amin(dim=-1) < float("inf")).nonzero().squeeze(1)  # rows with a finite entry
+    if len(reached) < batch * rows:
+        flat = flat.index_select(0, reached)
+    nearest, column = torch.topk(flat, k, dim=-1, largest=False)
+    finite = torch.isfinite(nearest)
+    row = finite.nonzero()[:, 0]
+    if len(reached) < batch * rows:
+        row = reached.index_select(0, row)
+    # masked_select: the same entries in the same (row-major) order as column[row, slot].
+    return torch.div(row, rows, rounding_mode="floor"), row % rows, column.masked_select(finite)
+
+
+def _particles_per_block(object_index: torch.Tensor) -> int:
+    """P if ``object_index`` (D,) is 0 x P, 1 x P, ... (each object one block of P), else 0."""
+    count = len(object_index)
+    if count == 0:
+        return 0
+    objects = int(object_index[-1]) + 1
+    if objects <= 0 or count % objects:
+        return 0
+    per = count // objects
+    expected = torch.arange(objects, device=object_index.device).repeat_interleave(per)
+    return per if torch.equal(object_index, expected) else 0
 
 
 def build_edges_blocked(
@@ -178,7 +207,21 @@ def build_edges_blocked(
     same = dynamic_object[:, None] == dynamic_object[None, :]
     eye = torch.eye(d, dtype=torch.bool, device=dynamic_m.device)
     close = (distance <= object_radius_m) & pair_valid & ~eye
-    add(_nearest(torch.where(close & same, distance, inf), max_neighbours), 0, 0, INTRA_OBJECT)
+    per = _particles_per_block(dynamic_object)
+    if per:
+        # Each object's particles are one block of ``per``: its intra-object candidates are
+        # the (per, per) diagonal block of each graph's distances (the same values), and
+        # topk over ``per`` columns, not all d, costs d / per times less.
+        objects = d // per
+        block = distance.view(-1, objects, per, objects, per).diagonal(dim1=1, dim2=3).permute(0, 3, 1, 2)
+        block_close = close.view(-1, objects, per, objects, per).diagonal(dim1=1, dim2=3).permute(0, 3, 1, 2)
+        graph_object, row, column = _nearest(
+            torch.where(block_close, block, inf).reshape(-1, per, per), max_neighbours
+        )
+        first = (graph_object % objects) * per
+        add((torch.div(graph_object, objects, rounding_mode="floor"), first + row, first + column), 0, 0, INTRA_OBJECT)
+    else:
+        add(_nearest(torch.where(close & same, distance, inf), max_neighbours), 0, 0, INTRA_OBJECT)
     add(_nearest(torch.where(close & ~same, distance, inf), max_neighbours), 0, 0, INTER_OBJECT)
     if dynamic_static and s:
         distance = torch.cdist(dynamic_m, static_m)

@@ -122,3 +122,42 @@ def test_blocked_edges_equal_the_reference():
 
         assert len(as_set(reference)) > 50
         assert as_set(fast) == as_set(reference)
+
+
+def test_the_per_object_block_path_forms_the_same_edges_in_the_same_order():
+    """Objects stored as blocks of P particles take the intra-object fast path; relabelled
+    (the same grouping, labels not 0, 1, ... in order) they take the general one."""
+    from models.graph import build_edges_blocked
+
+    generator = torch.Generator().manual_seed(1)
+    b, m, p, f, g = 4, 3, 6, 2, 5
+    dynamic = torch.rand(b, m * p, 3, generator=generator) * 0.3
+    static = torch.rand(b, f * p, 3, generator=generator) * 0.3
+    gripper = torch.rand(b, g, 3, generator=generator) * 0.3
+    dynamic_valid = torch.ones(b, m * p, dtype=torch.bool)
+    dynamic_valid[2, p:] = False
+    static_valid = torch.ones(b, f * p, dtype=torch.bool)
+    options = dict(object_radius_m=0.12, gripper_radius_m=0.15, max_neighbours=4)
+    blocks = torch.arange(m).repeat_interleave(p)
+    relabelled = torch.tensor([2, 0, 1]).repeat_interleave(p)
+    fast = build_edges_blocked(dynamic, blocks, dynamic_valid, static, static_valid, gripper, **options)
+    general = build_edges_blocked(dynamic, relabelled, dynamic_valid, static, static_valid, gripper, **options)
+    assert int((fast.relation == 0).sum()) > 20
+    for name in ("batch", "receivers", "senders", "relation"):
+        assert torch.equal(getattr(fast, name), getattr(general, name)), name
+
+
+def test_nearest_skips_empty_rows_and_keeps_topk_order():
+    from models.graph import _nearest
+
+    generator = torch.Generator().manual_seed(2)
+    distance = torch.rand(5, 7, 9, generator=generator)
+    distance[torch.rand(5, 7, 9, generator=generator) > 0.4] = float("inf")
+    distance[1] = float("inf")  # a graph with no candidate at all
+    distance[3, 2] = float("inf")  # an empty row
+    nearest, columns = torch.topk(distance, 3, dim=-1, largest=False)
+    batch, row, slot = torch.isfinite(nearest).nonzero(as_tuple=True)
+    expected = (batch, row, columns[batch, row, slot])
+    for got, want in zip(_nearest(distance, 3), expected):
+        assert torch.equal(got, want)
+    assert all(len(part) == 0 for part in _nearest(torch.full((2, 3, 4), float("inf")), 3))
