@@ -82,7 +82,12 @@ class _ReceiverSum:
     edges sorted by receiver (stable) form one bag per node (empty bags give zeros)."""
 
     def __init__(self, receivers: torch.Tensor, nodes: int, order: torch.Tensor | None = None):
-        self.order = torch.argsort(receivers, stable=True) if order is None else order
+        if order is None:
+            # The same (stable) order from int32 keys: a stable sort of 50k int64 keys took
+            # 1.3 ms here, of int32 ones 0.6 ms.
+            keys = receivers.to(torch.int32) if nodes < 2**31 else receivers
+            order = torch.argsort(keys, stable=True)
+        self.order = order
         counts = torch.bincount(receivers, minlength=nodes)
         self.offsets = counts.cumsum(0) - counts
 
@@ -272,10 +277,11 @@ class MessagePassingNetwork(nn.Module):
                 incoming = into_receivers(edge_latent)
                 node_latent = _fused_mlp(node_update, torch.cat([node_latent, incoming], dim=-1), node_latent)
                 if self.group_updates is not None and groups is not None:
-                    members = node_latent[member_index]
+                    members = node_latent.index_select(0, member_index)
                     pooled = into_groups(members) / count_per_group.unsqueeze(-1).to(dtype)
                     update = _fused_mlp(
-                        self.group_updates[step], torch.cat([members, pooled[member_group]], dim=-1)
+                        self.group_updates[step],
+                        torch.cat([members, pooled.index_select(0, member_group)], dim=-1),
                     )
-                    node_latent = node_latent.index_add(0, member_index, update)
+                    node_latent.index_add_(0, member_index, update)  # a fresh tensor: in place
             return _fused_mlp(self.decoder, node_latent)
