@@ -18,7 +18,9 @@ what a plan's time goes into (they are memory-bound on these CPUs):
 - each node's incoming sum is one ``embedding_bag`` over the edges sorted by receiver, not
   ``index_add_`` (measured 4-5x faster here for bfloat16; it accumulates in float32);
 - a linear layer and the ReLU or residual add after it are one oneDNN call
-  (``torch.ops.mkldnn._linear_pointwise``, the kernels inductor itself emits on CPU);
+  (``torch.ops.mkldnn._linear_pointwise``, the kernels inductor itself emits on CPU); the
+  edge update's first layer, which adds the gathered node terms and then applies a ReLU,
+  is a 1x1 convolution, oneDNN's only kernel here that takes both (:func:`_linear_add_relu`);
 - the edge tensors are padded to one of a few row counts (:func:`padded_rows`): oneDNN
   builds a kernel ("primitive") for every new matrix shape, measured here at 0.8-1 ms a call
   against 0.05-1 ms for the product itself, and every graph has a different edge count, so
@@ -59,9 +61,34 @@ def _fused_mlp(block: nn.Sequential, x: torch.Tensor, residual: torch.Tensor | N
     return _fused_linear(x, block[4], "none" if residual is None else "add", residual)
 
 
+def _linear_add_relu(x: torch.Tensor, other: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """``relu(x @ weight.T + other)`` for (N, I) ``x`` and (N, O) ``other``, in one oneDNN call.
+
+    NB: oneDNN's linear takes one post-op here (the add), so the ReLU would be another pass
+    over an edge-sized tensor (5 % of a plan); its 1x1 convolution takes both. The rows are
+    the pixels of a (1, I, N, 1) channels-last image, which is the same memory as (N, I), so
+    nothing is copied. Measured here: the same time as the linear alone, and the same values
+    as linear-then-ReLU at widths 32 and 64 (one bfloat16 rounding apart in places at 48).
+    """
+    rows, inputs = x.shape
+    outputs = weight.shape[0]
+    image = x.view(1, rows, 1, inputs).permute(0, 3, 1, 2)
+    added = other.view(1, rows, 1, outputs).permute(0, 3, 1, 2)
+    kernel = weight.reshape(outputs, inputs, 1, 1).contiguous(memory_format=torch.channels_last)
+    result = torch.ops.mkldnn._convolution_pointwise.binary(
+        image, added, kernel, None, [0, 0], [1, 1], [1, 1], 1, "add", None, "relu", [], ""
+    )
+    return result.permute(0, 2, 3, 1).reshape(rows, outputs)
+
+
 def fused_path_available() -> bool:
-    """Whether this torch build has the oneDNN fused linear kernels the fused path uses."""
-    return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+    """Whether this torch build has the oneDNN fused linear and convolution kernels the
+    fused path uses."""
+    return (
+        torch.backends.mkldnn.is_available()
+        and hasattr(torch.ops.mkldnn, "_linear_pointwise")
+        and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
+    )
 
 
 def padded_rows(rows: int) -> int:
@@ -269,10 +296,8 @@ class MessagePassingNetwork(nn.Module):
                 node_bias = torch.cat([first.bias.to(dtype), torch.zeros_like(first.bias, dtype=dtype)])
                 table = nn.functional.linear(node_latent, node_weight, node_bias).reshape(2 * count, hidden)
                 pre = nn.functional.embedding_bag(pairs, table, mode="sum")
-                pre = torch.ops.mkldnn._linear_pointwise.binary(
-                    edge_latent, pre, weight[:, :hidden].contiguous(), None, "add"
-                )
-                pre = _fused_linear(torch.relu_(pre), edge_update[2], "relu")
+                pre = _linear_add_relu(edge_latent, pre, weight[:, :hidden])
+                pre = _fused_linear(pre, edge_update[2], "relu")
                 edge_latent = _fused_linear(pre, edge_update[4], "add", edge_latent)
                 incoming = into_receivers(edge_latent)
                 node_latent = _fused_mlp(node_update, torch.cat([node_latent, incoming], dim=-1), node_latent)
