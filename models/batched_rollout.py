@@ -15,6 +15,15 @@ own state alone, so a batch row never depends on the others). While a gradient i
 only the poses the primitive declares free of the parameters
 (:attr:`skills.primitive.Primitive.parameter_free_poses`) are shared, and rolled without a
 gradient: equal values alone need not mean equal (zero) dependence on the parameters.
+
+After that prefix, the candidates that have not yet touched anything share one more thing.
+A particle model forms gripper edges only within its reach (``gripper_reach_m``), so while
+no object particle of a candidate lies within that reach of its gripper, the gripper
+cannot change what it predicts for the objects: every such candidate still on the common
+start trajectory has the same next state. That state is predicted once, from one of them,
+and the others are rolled as before. This is exact, also for the gradient, which is zero
+through an untouched step. Push's approach does not touch, so its first key pose is shared
+by every candidate and its second by about half of them.
 """
 
 from __future__ import annotations
@@ -88,6 +97,7 @@ def rollout_candidates(
     current = scene.object_particles[None]
     position = scene.gripper_position_m.to(dtype)[None]
     quaternion = scene.gripper_quaternion_wxyz.to(dtype)[None]
+    key = None
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
         if prefix:
             prefix_positions = positions_m[:1, :prefix].detach()  # no gradient: see above
@@ -107,6 +117,13 @@ def rollout_candidates(
                     prefix_cache[key] = (current, position, quaternion)
         if prefix == positions_m.shape[1]:
             return current.expand(positions_m.shape[0], -1, -1, -1)
+        untouched = None
+        if share_prefix and getattr(model, "gripper_reach_m", None) is not None:
+            # Keyed by where the candidates start (the prefix's key poses), the grad mode and
+            # the dtype (the gradient path and float32 round differently): see the module
+            # docstring.
+            start_key = ("untouched", key if prefix else None, torch.is_grad_enabled(), bfloat16)
+            untouched = (prefix_cache if prefix_cache is not None else {}, start_key)
         outputs = []
         for start in range(0, positions_m.shape[0], chunk):
             rows = slice(start, start + chunk)
@@ -115,6 +132,7 @@ def rollout_candidates(
                 model, scene,
                 current.expand(b, -1, -1, -1), position.expand(b, 3), quaternion.expand(b, 4),
                 positions_m[rows, prefix:], quaternions_wxyz[rows, prefix:], layouts[prefix:],
+                untouched=untouched,
             )  # fmt: skip
             outputs.append(final)
     return torch.cat(outputs)
@@ -130,39 +148,79 @@ def shared_prefix_length(positions_m: torch.Tensor, quaternions_wxyz: torch.Tens
     return int(differs[0]) if len(differs) else int(same.shape[0])
 
 
-def _roll(model, scene: PlanningScene, current, position, quaternion, positions_m, quaternions_wxyz, layouts):
+def _roll(
+    model, scene: PlanningScene, current, position, quaternion, positions_m, quaternions_wxyz, layouts,
+    untouched: tuple[dict, object] | None = None,
+):
     """Rolls b candidates from ``current`` (b, M, P, 3) and the commanded gripper pose
     (b, 3) / (b, 4) through the key poses (b, k, 3) / (b, k, 4), ``layouts`` (k, G, 3)
     being the layout of the frame each key pose starts from.
+
+    ``untouched``: (cache, start key) when every candidate starts from the same state and the
+    model has a ``gripper_reach_m``: the next state of the candidates that have touched
+    nothing so far is predicted once (see the module docstring) and kept in the cache under
+    (start key, key pose) for the plan's later batches.
 
     Returns:
         The objects (b, M, P, 3) and the last commanded pose.
     """
     b, k = positions_m.shape[:2]
-    m = scene.object_particles.shape[0]
     dtype = torch.float32
     positions_m, quaternions_wxyz = positions_m.to(dtype), quaternions_wxyz.to(dtype)
-    # No padding objects: the models take any object count, and padding would only cost.
-    is_item = scene.object_is_item
-    fixtures = scene.fixture_particles
-    valid = torch.ones(b, m, dtype=torch.bool)
+    on_start = torch.ones(b, dtype=torch.bool) if untouched is not None and b > 1 else None
     for pose in range(k):
         layout = layouts[pose]  # (G, 3): the frame's finger layout
         gripper_now = position[:, None] + rotate_vector(quaternion[:, None], layout[None])
         target_position, target_quaternion = positions_m[:, pose], quaternions_wxyz[:, pose]
         gripper_planned = target_position[:, None] + rotate_vector(target_quaternion[:, None], layout[None])
-        centres = current.mean(dim=2, keepdim=True)
-        batch = TransitionBatch(
-            object_particles=current,
-            object_next=current,  # unused by the models' forward
-            object_offsets=(current - centres) * valid[:, :, None, None],
-            object_valid=valid,
-            object_is_item=is_item.expand(b, -1),
-            fixture_particles=fixtures.expand(b, -1, -1, -1),
-            gripper_particles=gripper_now,
-            gripper_motion=gripper_planned - gripper_now,
-            gripper_next=gripper_planned,
-        )
-        current, _ = model(batch, predict_gripper=False)
+        if on_start is not None:
+            # The same distances the model's gripper edges are formed from (same call, same
+            # shapes), so "out of reach" here is exactly "no gripper edge" there.
+            with torch.no_grad():
+                nearest_m = torch.cdist(current.reshape(b, -1, 3), gripper_now).amin(dim=(1, 2))
+            on_start = on_start & (nearest_m > model.gripper_reach_m)
+            if not bool(on_start.any()):
+                on_start = None
+        if on_start is None:
+            current = _step(model, scene, current, gripper_now, gripper_planned)
+        else:
+            cache, start_key = untouched
+            entry = (start_key, pose)
+            if entry not in cache:
+                first = int(on_start.nonzero()[0])
+                one = slice(first, first + 1)
+                cache[entry] = _step(model, scene, current[one], gripper_now[one], gripper_planned[one]).detach()
+            shared = cache[entry].expand(b, -1, -1, -1)
+            moving = (~on_start).nonzero().squeeze(1)
+            if len(moving):
+                rolled = _step(
+                    model, scene, current.index_select(0, moving),
+                    gripper_now.index_select(0, moving), gripper_planned.index_select(0, moving),
+                )  # fmt: skip
+                current = shared.index_copy(0, moving, rolled)
+            else:
+                current = shared
         position, quaternion = target_position, target_quaternion
     return current, position, quaternion
+
+
+def _step(model, scene: PlanningScene, current, gripper_now, gripper_planned) -> torch.Tensor:
+    """The objects (b, M, P, 3) after one key pose, from ``current`` (b, M, P, 3) with the
+    gripper particles moving from ``gripper_now`` to ``gripper_planned`` (b, G, 3)."""
+    b, m = current.shape[:2]
+    # No padding objects: the models take any object count, and padding would only cost.
+    valid = torch.ones(b, m, dtype=torch.bool)
+    centres = current.mean(dim=2, keepdim=True)
+    batch = TransitionBatch(
+        object_particles=current,
+        object_next=current,  # unused by the models' forward
+        object_offsets=(current - centres) * valid[:, :, None, None],
+        object_valid=valid,
+        object_is_item=scene.object_is_item.expand(b, -1),
+        fixture_particles=scene.fixture_particles.expand(b, -1, -1, -1),
+        gripper_particles=gripper_now,
+        gripper_motion=gripper_planned - gripper_now,
+        gripper_next=gripper_planned,
+    )
+    objects, _ = model(batch, predict_gripper=False)
+    return objects

@@ -176,3 +176,38 @@ def test_poses_free_of_the_parameters_are_shared_under_a_gradient_with_the_same_
         assert torch.allclose(shared, reference, atol=1e-6)
         assert torch.allclose(shared_grad, reference_grad, atol=1e-6, rtol=1e-5)
     assert len(cache) == 1 and reference_grad.abs().sum() > 0
+
+
+def test_candidates_whose_gripper_has_touched_nothing_share_one_prediction_and_change_nothing():
+    """The gripper starts out of reach; half the candidates stay out of reach for one more key
+    pose, the rest come close at once: sharing the untouched ones' prediction gives the same
+    objects and the same gradient as rolling every candidate on its own."""
+    generator = torch.Generator().manual_seed(6)
+    scene, model = _scene(generator), _model()
+    scene = PlanningScene(**{**scene.__dict__, "gripper_position_m": torch.tensor([0.0, 0.0, 0.45])})
+    layouts = torch.rand(4, GRIPPER, 3, generator=generator) * 0.02
+    positions, quaternions = _key_poses(generator, 8, 0, 3)
+    positions[:4, 0, 2] = 0.40  # still far above the objects (reach 0.1 m)
+    positions[4:, 0, 2] = 0.06  # among them
+    cache: dict = {}
+    with torch.no_grad():
+        shared = rollout_candidates(
+            model, scene, positions, quaternions, layouts, chunk=8, bfloat16=False, prefix_cache=cache
+        )
+        alone = rollout_candidates(
+            model, scene, positions, quaternions, layouts, bfloat16=False, share_prefix=False
+        )
+    assert sorted(pose for (_, pose) in cache) == [0, 1]  # pose 0: every candidate; pose 1: four
+    assert torch.equal(shared, alone)
+    assert (alone[4:] - alone[:4]).abs().amax() > 1e-4  # those that came close moved differently
+
+    def gradient(share: bool) -> torch.Tensor:
+        wanted = positions.clone().requires_grad_(True)
+        rollout_candidates(
+            model, scene, wanted, quaternions, layouts, bfloat16=False, share_prefix=share
+        ).square().sum().backward()
+        return wanted.grad
+
+    with_sharing, without = gradient(True), gradient(False)
+    assert torch.equal(with_sharing, without)
+    assert float(with_sharing[:, 1:].abs().sum()) > 0
