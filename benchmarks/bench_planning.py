@@ -192,8 +192,11 @@ def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: f
 
 
 def reference_path(model: torch.nn.Module) -> torch.nn.Module:
-    """``model`` run the way it was before the fused path: every edge in the last round and
-    the reference message passing (same weights; the object outputs agree to bf16 rounding)."""
+    """``model`` run the way it was before the fused path: every edge in the last round, the
+    reference message passing, and every candidate rolled through every key pose after the
+    shared prefix (no sharing of untouched candidates; same weights; the object outputs
+    agree to bf16 rounding)."""
+    model.gripper_reach_m = None
     propagate, forward = model.propagate, model.forward
     model.propagate = lambda *args, **kwargs: propagate(*args, **{**kwargs, "fused": False})
     model.forward = lambda batch, **kwargs: forward(batch)  # predict_gripper defaults to True

@@ -129,13 +129,11 @@ class ParticleGNN(MessagePassingNetwork):
         )
         self.config = config
         self.normalisation = normalisation
-
-    @property
-    def gripper_reach_m(self) -> float:
-        """The distance within which a gripper particle forms an edge with an object
-        particle: beyond it, the gripper cannot change the objects' prediction
-        (:mod:`models.batched_rollout` shares the prediction of untouched candidates)."""
-        return self.config.gripper_radius_m
+        # The distance within which a gripper particle forms an edge with an object particle:
+        # beyond it the gripper cannot change the objects' prediction, so
+        # :mod:`models.batched_rollout` shares the prediction of candidates that have touched
+        # nothing (None turns that off).
+        self.gripper_reach_m: float | None = config.gripper_radius_m
 
     def forward(
         self, batch: TransitionBatch, *, shared_static: bool = True, predict_gripper: bool = True
