@@ -1,0 +1,169 @@
+"""A/B of two checkouts of this project on the planner's hot path, batch by batch.
+
+For speed changes too small to see across separate benchmark runs on a shared machine
+(whose speed drifts by a third from one minute to the next): one worker process per
+checkout, each with the same skill's problem (shelf_035 seed 0, transport after the
+heuristic push) and its own shipped model, scores the same batches in turn, alternating
+A B, B A, ... on one core. Prints each checkout's median time and the median and
+interquartile range of the per-pair ratios B / A, for a no-gradient batch of 100 candidates
+(what random shooting and CEM score) and a 16-start gradient step (forward and backward:
+gradient descent's Adam step on one worker), each on one thread; and with ``--kinds
+plan-random_shooting,plan-cem,plan-gradient_descent`` whole plans of 1,000 candidates
+around the cell's heuristic prior, each checkout on its own rollout pool of ``--workers``
+processes (as the cells plan), one plan of A and one of B in turn.
+
+Usage::
+
+    python benchmarks/bench_code_ab.py CHECKOUT_A CHECKOUT_B [--skills sweep,push,transport]
+        [--pairs 24] [--kinds nograd,grad,plan-random_shooting,plan-cem,plan-gradient_descent]
+        [--workers 2]
+
+A checkout is a directory holding this project (``git worktree add /tmp/base HEAD~3``). Each
+worker imports the code of its checkout, which must have the same planning interface.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+BATCH, STARTS, WARM_UP = 100, 16, 3
+
+
+def _worker(checkout: Path, skill: str, workers: int) -> None:
+    """Sets up ``skill``'s problem with ``checkout``'s code, then times one batch or plan per
+    line of stdin (``nograd SEED``, ``grad SEED`` or ``plan-OPTIMISER SEED``), printing its
+    seconds."""
+    sys.path.insert(0, str(checkout))
+    import torch
+
+    from executive.backends.sim.cell import SimCell
+    from executive.backends.sim.robot import SimRobot
+    from executive.config.loading import load_cell
+    from executive.demonstrations import load_demonstration
+    from executive.skill_planning import SkillPlanner
+    from executive.skill_runner import CellSkills
+    from models import planner
+    from models.optimisers import Budget
+    from models.rollout_pool import RolloutPool
+    from models.training import load_planning_model
+
+    if not Path(planner.__file__).resolve().is_relative_to(checkout.resolve()):
+        raise SystemExit(f"{checkout}: imported {planner.__file__} instead")
+    torch.set_num_threads(1)
+    cell = load_cell(checkout / "cell_configs/shelf_035.yaml")
+    demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
+    model = load_planning_model(checkout / f"models/checkpoints/{skill}_ours.pt")
+    with SimCell(cell, 0) as sim:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        if skill == "transport":
+            skills.execute("push", skills.heuristic("push"))
+        skill_planner = SkillPlanner(cell, skills, demonstration, {skill: model})
+        parts = skill_planner.problem(skill, sim.state())
+    problem, prior = parts.problem, skill_planner.prior(parts, "heuristic")
+    pool = RolloutPool(workers) if workers else None
+    dimension = len(problem.space.names)
+    cache: dict = {}
+
+    def candidates(count: int, seed: int):
+        generator = torch.Generator().manual_seed(seed)
+        return torch.rand(count, dimension, generator=generator, dtype=torch.float64) * 2 - 1
+
+    def nograd(seed: int) -> None:
+        with torch.no_grad():
+            planner.candidate_costs(model, problem, candidates(BATCH, seed), cache)
+
+    def grad(seed: int) -> None:
+        starts = candidates(STARTS, seed).requires_grad_(True)
+        planner.candidate_costs(model, problem, starts, cache).sum().backward()
+
+    def plan(optimiser: str, seed: int) -> None:
+        budget = Budget(samples=1000, iterations=5, time_limit_s=600)
+        planner.plan(model, problem, optimiser=optimiser, budget=budget, seed=seed, prior=prior, pool=pool)
+
+    for seed in range(WARM_UP):
+        nograd(seed)
+        grad(seed)
+    if pool is not None:
+        pool.wait_ready()
+        plan("random_shooting", 0)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        kind, seed = line.split()
+        started = time.perf_counter()
+        if kind.startswith("plan-"):
+            plan(kind.removeprefix("plan-"), int(seed))
+        else:
+            (nograd if kind == "nograd" else grad)(int(seed))
+        print(f"{time.perf_counter() - started:.6f}", flush=True)
+    if pool is not None:
+        pool.close()
+
+
+def _start(checkout: Path, skill: str, workers: int) -> subprocess.Popen:
+    process = subprocess.Popen(
+        [sys.executable, __file__, "--worker", str(checkout), skill, str(workers)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    if process.stdout.readline().strip() != "ready":
+        raise SystemExit(f"{checkout}: the worker did not start (run it with --worker to see why)")
+    return process
+
+
+def _time(process: subprocess.Popen, kind: str, seed: int) -> float:
+    process.stdin.write(f"{kind} {seed}\n")
+    process.stdin.flush()
+    return float(process.stdout.readline())
+
+
+def main() -> int:
+    if len(sys.argv) == 5 and sys.argv[1] == "--worker":
+        _worker(Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]))
+        return 0
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("a", type=Path, help="checkout A (the baseline)")
+    parser.add_argument("b", type=Path, help="checkout B")
+    parser.add_argument("--skills", default="sweep,push,transport")
+    parser.add_argument("--pairs", type=int, default=24, help="A/B pairs per skill and kind")
+    parser.add_argument(
+        "--kinds",
+        default="nograd,grad",
+        help="nograd (100 candidates), grad (16 starts), plan-random_shooting, plan-cem, plan-gradient_descent",
+    )
+    parser.add_argument("--workers", type=int, default=2, help="rollout workers of each checkout's plans")
+    args = parser.parse_args()
+    kinds = args.kinds.split(",")
+    pool_size = args.workers if any(kind.startswith("plan-") for kind in kinds) else 0
+    for skill in args.skills.split(","):
+        workers = _start(args.a, skill, pool_size), _start(args.b, skill, pool_size)
+        for kind in kinds:
+            times: tuple[list[float], list[float]] = ([], [])
+            for pair in range(args.pairs):
+                seed = 100 + pair
+                order = (0, 1) if pair % 2 == 0 else (1, 0)
+                for index in order:
+                    times[index].append(_time(workers[index], kind, seed))
+            ratios = sorted(b / a for a, b in zip(*times))
+            print(
+                f"{skill} {kind}: A {statistics.median(times[0]):.3f} s, "
+                f"B {statistics.median(times[1]):.3f} s, B / A median {statistics.median(ratios):.3f} "
+                f"[IQR {ratios[len(ratios) // 4]:.3f}, {ratios[3 * len(ratios) // 4]:.3f}] over {args.pairs} pairs",
+                flush=True,
+            )
+        for worker in workers:
+            worker.stdin.close()
+            worker.wait()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
