@@ -16,7 +16,7 @@ Usage::
 
     python benchmarks/bench_code_ab.py CHECKOUT_A CHECKOUT_B [--skills sweep,push,transport]
         [--pairs 24] [--kinds nograd,grad,plan-random_shooting,plan-cem,plan-gradient_descent]
-        [--workers 2]
+        [--workers 2] [--plans-before sweep,push]
 
 A checkout is a directory holding this project (``git worktree add /tmp/base HEAD~3``). Each
 worker imports the code of its checkout, which must have the same planning interface.
@@ -35,10 +35,11 @@ from pathlib import Path
 BATCH, STARTS, WARM_UP = 100, 16, 3
 
 
-def _worker(checkout: Path, skill: str, workers: int) -> None:
+def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None:
     """Sets up ``skill``'s problem with ``checkout``'s code, then times one batch or plan per
     line of stdin (``nograd SEED``, ``grad SEED`` or ``plan-OPTIMISER SEED``), printing its
-    seconds."""
+    seconds. ``before``: skills whose plans run on the same pool first (as a run plans sweep
+    and push before transport)."""
     sys.path.insert(0, str(checkout))
     import torch
 
@@ -58,15 +59,25 @@ def _worker(checkout: Path, skill: str, workers: int) -> None:
     torch.set_num_threads(1)
     cell = load_cell(checkout / "cell_configs/shelf_035.yaml")
     demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
-    model = load_planning_model(checkout / f"models/checkpoints/{skill}_ours.pt")
-    with SimCell(cell, 0) as sim:
-        skills = CellSkills(cell, SimRobot(sim), sim.state)
-        if skill == "transport":
-            skills.execute("push", skills.heuristic("push"))
-        skill_planner = SkillPlanner(cell, skills, demonstration, {skill: model})
-        parts = skill_planner.problem(skill, sim.state())
-    problem, prior = parts.problem, skill_planner.prior(parts, "heuristic")
+    def setup(name: str):
+        network = load_planning_model(checkout / f"models/checkpoints/{name}_ours.pt")
+        with SimCell(cell, 0) as sim:
+            skills = CellSkills(cell, SimRobot(sim), sim.state)
+            if name == "transport":
+                skills.execute("push", skills.heuristic("push"))
+            skill_planner = SkillPlanner(cell, skills, demonstration, {name: network})
+            parts = skill_planner.problem(name, sim.state())
+        return network, parts.problem, skill_planner.prior(parts, "heuristic")
+
+    model, problem, prior = setup(skill)
     pool = RolloutPool(workers) if workers else None
+    for name in before:
+        earlier = setup(name)
+        for optimiser in ("random_shooting", "cem", "gradient_descent"):
+            planner.plan(
+                earlier[0], earlier[1], optimiser=optimiser, seed=0, prior=earlier[2], pool=pool,
+                budget=Budget(samples=1000, iterations=5, time_limit_s=600),
+            )  # fmt: skip
     dimension = len(problem.space.names)
     cache: dict = {}
 
@@ -105,9 +116,9 @@ def _worker(checkout: Path, skill: str, workers: int) -> None:
         pool.close()
 
 
-def _start(checkout: Path, skill: str, workers: int) -> subprocess.Popen:
+def _start(checkout: Path, skill: str, workers: int, before: str) -> subprocess.Popen:
     process = subprocess.Popen(
-        [sys.executable, __file__, "--worker", str(checkout), skill, str(workers)],
+        [sys.executable, __file__, "--worker", str(checkout), skill, str(workers), before],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
@@ -126,8 +137,8 @@ def _time(process: subprocess.Popen, kind: str, seed: int) -> float:
 
 
 def main() -> int:
-    if len(sys.argv) == 5 and sys.argv[1] == "--worker":
-        _worker(Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]))
+    if len(sys.argv) == 6 and sys.argv[1] == "--worker":
+        _worker(Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]), [name for name in sys.argv[5].split(",") if name])
         return 0
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("a", type=Path, help="checkout A (the baseline)")
@@ -140,11 +151,16 @@ def main() -> int:
         help="nograd (100 candidates), grad (16 starts), plan-random_shooting, plan-cem, plan-gradient_descent",
     )
     parser.add_argument("--workers", type=int, default=2, help="rollout workers of each checkout's plans")
+    parser.add_argument(
+        "--plans-before",
+        default="",
+        help="skills planned first on the same pool (3 plans each, untimed), e.g. sweep,push before transport",
+    )
     args = parser.parse_args()
     kinds = args.kinds.split(",")
     pool_size = args.workers if any(kind.startswith("plan-") for kind in kinds) else 0
     for skill in args.skills.split(","):
-        workers = _start(args.a, skill, pool_size), _start(args.b, skill, pool_size)
+        workers = tuple(_start(checkout, skill, pool_size, args.plans_before) for checkout in (args.a, args.b))
         for kind in kinds:
             times: tuple[list[float], list[float]] = ([], [])
             for pair in range(args.pairs):
