@@ -16,7 +16,7 @@ Usage::
 
     python benchmarks/bench_code_ab.py CHECKOUT_A CHECKOUT_B [--skills sweep,push,transport]
         [--pairs 24] [--kinds nograd,grad,plan-random_shooting,plan-cem,plan-gradient_descent]
-        [--workers 2] [--plans-before sweep,push]
+        [--workers 2] [--plans-before sweep,push] [--figure PATH]
 
 A checkout is a directory holding this project (``git worktree add /tmp/base HEAD~3``). Each
 worker imports the code of its checkout, which must have the same planning interface.
@@ -136,6 +136,38 @@ def _time(process: subprocess.Popen, kind: str, seed: int) -> float:
     return float(process.stdout.readline())
 
 
+def ratio_figure(rows: list[tuple[str, float, float, float]], path: Path, title: str) -> None:
+    """A PNG: per (label, median, first quartile, third quartile) row, the median ratio B / A
+    as a dot on its interquartile range, against the line at 1 (drawn with Pillow, as the
+    planning benchmark's figure)."""
+    from PIL import Image, ImageDraw
+
+    low, high = 0.5, 1.3
+    left_px, right_px, top_px, row_px, width_px = 260, 30, 40, 22, 760
+    height_px = top_px + row_px * len(rows) + 40
+    image = Image.new("RGB", (width_px, height_px), "white")
+    draw = ImageDraw.Draw(image)
+    draw.text((10, 8), title, fill="black")
+
+    def x_of(ratio: float) -> float:
+        ratio = min(max(ratio, low), high)
+        return left_px + (ratio - low) / (high - low) * (width_px - left_px - right_px)
+
+    for tick in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3):
+        x = x_of(tick)
+        colour = (220, 40, 40) if tick == 1.0 else (225, 225, 225)
+        draw.line([x, top_px - 6, x, height_px - 34], fill=colour, width=2 if tick == 1.0 else 1)
+        draw.text((x - 8, height_px - 30), f"{tick:.1f}", fill="black")
+    draw.text((left_px, height_px - 16), "time B / A (left of the red line: B faster)", fill="black")
+    for index, (label, median, first, third) in enumerate(rows):
+        y = top_px + index * row_px + row_px / 2
+        draw.text((10, y - 6), label, fill="black")
+        draw.line([x_of(first), y, x_of(third), y], fill=(80, 130, 210), width=3)
+        draw.ellipse([x_of(median) - 4, y - 4, x_of(median) + 4, y + 4], fill=(20, 60, 150))
+        draw.text((x_of(max(third, median)) + 8, y - 6), f"{median:.2f}", fill="black")
+    image.save(path)
+
+
 def main() -> int:
     if len(sys.argv) == 6 and sys.argv[1] == "--worker":
         _worker(Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]), [name for name in sys.argv[5].split(",") if name])
@@ -151,6 +183,7 @@ def main() -> int:
         help="nograd (100 candidates), grad (16 starts), plan-random_shooting, plan-cem, plan-gradient_descent",
     )
     parser.add_argument("--workers", type=int, default=2, help="rollout workers of each checkout's plans")
+    parser.add_argument("--figure", type=Path, help="a PNG of the median ratios and their interquartile ranges")
     parser.add_argument(
         "--plans-before",
         default="",
@@ -159,6 +192,7 @@ def main() -> int:
     args = parser.parse_args()
     kinds = args.kinds.split(",")
     pool_size = args.workers if any(kind.startswith("plan-") for kind in kinds) else 0
+    summary: list[tuple[str, float, float, float]] = []
     for skill in args.skills.split(","):
         workers = tuple(_start(checkout, skill, pool_size, args.plans_before) for checkout in (args.a, args.b))
         for kind in kinds:
@@ -169,15 +203,21 @@ def main() -> int:
                 for index in order:
                     times[index].append(_time(workers[index], kind, seed))
             ratios = sorted(b / a for a, b in zip(*times))
+            quartiles = ratios[len(ratios) // 4], ratios[3 * len(ratios) // 4]
+            summary.append((f"{skill} {kind}", statistics.median(ratios), *quartiles))
             print(
                 f"{skill} {kind}: A {statistics.median(times[0]):.3f} s, "
                 f"B {statistics.median(times[1]):.3f} s, B / A median {statistics.median(ratios):.3f} "
-                f"[IQR {ratios[len(ratios) // 4]:.3f}, {ratios[3 * len(ratios) // 4]:.3f}] over {args.pairs} pairs",
+                f"[IQR {quartiles[0]:.3f}, {quartiles[1]:.3f}] over {args.pairs} pairs",
                 flush=True,
             )
         for worker in workers:
             worker.stdin.close()
             worker.wait()
+    if args.figure:
+        title = f"B = {args.b}, A = {args.a}: median and interquartile range of {args.pairs} alternated pairs"
+        ratio_figure(summary, args.figure, title)
+        print(f"figure written to {args.figure}")
     return 0
 
 
