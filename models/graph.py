@@ -218,8 +218,9 @@ def build_edges_blocked(
         graph_object, row, column = _nearest(
             torch.where(block_close, block, inf).reshape(-1, per, per), max_neighbours
         )
-        first = (graph_object % objects) * per
-        add((torch.div(graph_object, objects, rounding_mode="floor"), first + row, first + column), 0, 0, INTRA_OBJECT)
+        graph = torch.div(graph_object, objects, rounding_mode="floor")
+        first = (graph_object % objects) * per  # the object's first particle
+        add((graph, first + row, first + column), 0, 0, INTRA_OBJECT)
     else:
         add(_nearest(torch.where(close & same, distance, inf), max_neighbours), 0, 0, INTRA_OBJECT)
     add(_nearest(torch.where(close & ~same, distance, inf), max_neighbours), 0, 0, INTER_OBJECT)

@@ -188,7 +188,7 @@ class ParticleGNN(MessagePassingNetwork):
         # Edge features from the particles' real positions (node order: dynamic, static, gripper).
         # NB: gathers by index_select and the relation's radius and one-hot code by a row of a
         # small table, not advanced indexing, torch.where and one_hot: the same values, in a
-        # third of the time (these passes over the edges were 10 % of a transport plan).
+        # third of the time (these passes over the edges were 10 % of a transport batch).
         nodes = d + s + g
         flat_positions = positions.reshape(b * nodes, 3)
         first_node = edges.batch * nodes
