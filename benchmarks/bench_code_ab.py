@@ -136,6 +136,16 @@ def _time(process: subprocess.Popen, kind: str, seed: int) -> float:
     return float(process.stdout.readline())
 
 
+def _revision(checkout: Path) -> str:
+    """The checkout's git commit (short), with ``+`` if its tracked files differ from it."""
+    def git(*command: str) -> str:
+        result = subprocess.run(["git", "-C", str(checkout), *command], capture_output=True, text=True)
+        return result.stdout.strip() if result.returncode == 0 else ""
+
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    return commit + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
 def ratio_figure(rows: list[tuple[str, float, float, float]], path: Path, title: str) -> None:
     """A PNG: per (label, median, first quartile, third quartile) row, the median ratio B / A
     as a dot on its interquartile range, against the line at 1 (drawn with Pillow, as the
@@ -215,7 +225,8 @@ def main() -> int:
             worker.stdin.close()
             worker.wait()
     if args.figure:
-        title = f"B = {args.b}, A = {args.a}: median and interquartile range of {args.pairs} alternated pairs"
+        a, b = (f"{_revision(checkout)} ({checkout})" for checkout in (args.a, args.b))
+        title = f"B = {b}, A = {a}: median and interquartile range of {args.pairs} alternated pairs"
         ratio_figure(summary, args.figure, title)
         print(f"figure written to {args.figure}")
     return 0
