@@ -82,17 +82,22 @@ def test_padding_forms_no_edges_and_batches_stay_apart():
     assert len(second) < sum(1 for b in edges.batch if b == 0)
 
 
-def test_blocked_edges_equal_the_reference():
-    from models.graph import build_edges_blocked
-
-    generator = torch.Generator().manual_seed(0)
-    b, m, p, f, g = 3, 3, 6, 2, 5
+def _blocked_scene(seed: int, b: int, m: int, p: int, f: int, g: int):
+    """Random dynamic (B, M*P, 3), static (B, F*P, 3) and gripper (B, G, 3) particles in a
+    0.3 m cube, and all-valid masks (B, M*P) and (B, F*P)."""
+    generator = torch.Generator().manual_seed(seed)
     dynamic = torch.rand(b, m * p, 3, generator=generator) * 0.3
     static = torch.rand(b, f * p, 3, generator=generator) * 0.3
     gripper = torch.rand(b, g, 3, generator=generator) * 0.3
-    dynamic_valid = torch.ones(b, m * p, dtype=torch.bool)
+    return dynamic, static, gripper, torch.ones(b, m * p, dtype=torch.bool), torch.ones(b, f * p, dtype=torch.bool)
+
+
+def test_blocked_edges_equal_the_reference():
+    from models.graph import build_edges_blocked
+
+    b, m, p, f, g = 3, 3, 6, 2, 5
+    dynamic, static, gripper, dynamic_valid, static_valid = _blocked_scene(0, b, m, p, f, g)
     dynamic_valid[1, p:] = False  # a scene with one real object
-    static_valid = torch.ones(b, f * p, dtype=torch.bool)
     static_valid[2, :p] = False
     objects = torch.arange(m).repeat_interleave(p)
     for dynamic_static in (True, False):
@@ -129,14 +134,9 @@ def test_the_per_object_block_path_forms_the_same_edges_in_the_same_order():
     (the same grouping, labels not 0, 1, ... in order) they take the general one."""
     from models.graph import build_edges_blocked
 
-    generator = torch.Generator().manual_seed(1)
     b, m, p, f, g = 4, 3, 6, 2, 5
-    dynamic = torch.rand(b, m * p, 3, generator=generator) * 0.3
-    static = torch.rand(b, f * p, 3, generator=generator) * 0.3
-    gripper = torch.rand(b, g, 3, generator=generator) * 0.3
-    dynamic_valid = torch.ones(b, m * p, dtype=torch.bool)
+    dynamic, static, gripper, dynamic_valid, static_valid = _blocked_scene(1, b, m, p, f, g)
     dynamic_valid[2, p:] = False
-    static_valid = torch.ones(b, f * p, dtype=torch.bool)
     options = dict(object_radius_m=0.12, gripper_radius_m=0.15, max_neighbours=4)
     blocks = torch.arange(m).repeat_interleave(p)
     relabelled = torch.tensor([2, 0, 1]).repeat_interleave(p)
