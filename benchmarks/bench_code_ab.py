@@ -59,7 +59,11 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
     torch.set_num_threads(1)
     cell = load_cell(checkout / "cell_configs/shelf_035.yaml")
     demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
+    budget = Budget(samples=1000, iterations=5, time_limit_s=600)
+
     def setup(name: str):
+        """``name``'s shipped planning model, problem and heuristic prior, from the scene a
+        run plans it in (transport after the heuristic push)."""
         network = load_planning_model(checkout / f"models/checkpoints/{name}_ours.pt")
         with SimCell(cell, 0) as sim:
             skills = CellSkills(cell, SimRobot(sim), sim.state)
@@ -69,15 +73,15 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
             parts = skill_planner.problem(name, sim.state())
         return network, parts.problem, skill_planner.prior(parts, "heuristic")
 
-    model, problem, prior = setup(skill)
     pool = RolloutPool(workers) if workers else None
+
+    def plan(network, problem, prior, optimiser: str, seed: int) -> None:
+        planner.plan(network, problem, optimiser=optimiser, budget=budget, seed=seed, prior=prior, pool=pool)
+
     for name in before:
-        earlier = setup(name)
         for optimiser in ("random_shooting", "cem", "gradient_descent"):
-            planner.plan(
-                earlier[0], earlier[1], optimiser=optimiser, seed=0, prior=earlier[2], pool=pool,
-                budget=Budget(samples=1000, iterations=5, time_limit_s=600),
-            )  # fmt: skip
+            plan(*setup(name), optimiser, 0)
+    model, problem, prior = setup(skill)
     dimension = len(problem.space.names)
     cache: dict = {}
 
@@ -93,22 +97,18 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
         starts = candidates(STARTS, seed).requires_grad_(True)
         planner.candidate_costs(model, problem, starts, cache).sum().backward()
 
-    def plan(optimiser: str, seed: int) -> None:
-        budget = Budget(samples=1000, iterations=5, time_limit_s=600)
-        planner.plan(model, problem, optimiser=optimiser, budget=budget, seed=seed, prior=prior, pool=pool)
-
     for seed in range(WARM_UP):
         nograd(seed)
         grad(seed)
     if pool is not None:
         pool.wait_ready()
-        plan("random_shooting", 0)
+        plan(model, problem, prior, "random_shooting", 0)
     print("ready", flush=True)
     for line in sys.stdin:
         kind, seed = line.split()
         started = time.perf_counter()
         if kind.startswith("plan-"):
-            plan(kind.removeprefix("plan-"), int(seed))
+            plan(model, problem, prior, kind.removeprefix("plan-"), int(seed))
         else:
             (nograd if kind == "nograd" else grad)(int(seed))
         print(f"{time.perf_counter() - started:.6f}", flush=True)
@@ -138,6 +138,7 @@ def _time(process: subprocess.Popen, kind: str, seed: int) -> float:
 
 def _revision(checkout: Path) -> str:
     """The checkout's git commit (short), with ``+`` if its tracked files differ from it."""
+
     def git(*command: str) -> str:
         result = subprocess.run(["git", "-C", str(checkout), *command], capture_output=True, text=True)
         return result.stdout.strip() if result.returncode == 0 else ""
