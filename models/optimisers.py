@@ -8,8 +8,9 @@ must be differentiable. Every candidate a method evaluates counts against its bu
 
 - :func:`random_shooting`: uniform samples, keep the best (the paper's planner).
 - :func:`cross_entropy_method`: a Gaussian refit to the elite fraction each iteration.
-- :func:`gradient_descent`: the best of a random batch, then Adam through the cost from
-  several starts, clamped to the box.
+- :func:`gradient_descent`: the best of a random batch, then, from several starts, a
+  gradient of the cost and a line search along it (:func:`line_search_descent`, the
+  default) or Adam steps (:func:`adam_descent`), clamped to the box.
 
 A :class:`Prior` (optional, every method) replaces a share of the random samples with
 Gaussian samples around a known-reasonable point (the skill's heuristic for the scene), and
@@ -29,6 +30,7 @@ import torch
 
 Cost = Callable[[torch.Tensor], torch.Tensor]
 OPTIMISERS = ("random_shooting", "cem", "gradient_descent")
+STEP_RULES = ("line_search", "adam")
 
 
 @dataclass(frozen=True)
@@ -46,7 +48,8 @@ class Budget:
             time than 16 x 31 (both at a descent share of 0.5) and found costs as low or
             lower in 8 of 9 plans (2026-12-13, shelf_035 seeds 0-2 of each skill, the
             shipped models on a 2-worker pool).
-        learning_rate: Gradient descent's step size (normalised units).
+        learning_rate: Gradient descent's step size (normalised units): Adam's, or the line
+            search's spacing (its k-th trial lies k of these along the gradient's direction).
         descent_share: Gradient descent's share of ``samples`` spent on its steps x starts
             (the rest is its random batch, scored without a gradient). 0.2 (6 steps of 32
             starts in 1,000): a candidate with a gradient costs 2.2-2.5x one without (the
@@ -55,6 +58,16 @@ class Budget:
             0.2 found costs within 1 % of 0.5's on average (within -5 to +6 % per plan) in
             1.5x less time; 0.1 was 0.7-2 % worse, random shooting alone 2.6-4.5 % worse.
             Around the cells' heuristic prior: within 2 % per skill (geometric means).
+        step_rule: How gradient descent uses its steps (:data:`STEP_RULES`):
+            ``line_search`` (:func:`line_search_descent`: per round, one gradient and
+            ``line_search_trials`` points along it, scored together without a gradient) or
+            ``adam`` (:func:`adam_descent`: every step but the last takes a gradient). A
+            candidate with a gradient costs 2.7-3.2x one without at these batch sizes, so the
+            line search spends 1 of each 6 steps on a gradient, not 5 of 6. See the README
+            (Planning: Speed now) for its plans' costs and times against Adam's.
+        line_search_trials: The line search's points per gradient (a round is one gradient
+            and this many points: 5, so the default budget's 6 steps are one round, whose
+            farthest point lies 5 learning rates away, as far as Adam's 5 steps can go).
     """
 
     samples: int = 1000
@@ -64,10 +77,18 @@ class Budget:
     starts: int = 32
     learning_rate: float = 0.05
     descent_share: float = 0.2
+    step_rule: str = "line_search"
+    line_search_trials: int = 5
 
     def __post_init__(self):
         if not 0 < self.descent_share < 1:
             raise ValueError(f"descent_share must lie in (0, 1), got {self.descent_share}")
+        if self.step_rule not in STEP_RULES:
+            raise ValueError(
+                f"unknown step_rule {self.step_rule!r} (expected one of {', '.join(STEP_RULES)})"
+            )
+        if self.line_search_trials < 1:
+            raise ValueError(f"line_search_trials must be at least 1, got {self.line_search_trials}")
 
 
 @dataclass(frozen=True)
@@ -217,8 +238,8 @@ def cross_entropy_method(
 
 @dataclass(frozen=True)
 class Descent:
-    """What :func:`adam_descent` saw: at each step, every start's cost and point before that
-    step's update.
+    """What a descent (:func:`adam_descent`, :func:`line_search_descent`) saw: at each step,
+    the point it scored for every start and that point's cost.
 
     Attributes:
         costs: (T, S) for T steps taken (T is less than asked where the time ran out).
@@ -230,6 +251,7 @@ class Descent:
 
 
 Descend = Callable[[torch.Tensor, int, float, float], Descent]
+"""``descend(starts, steps, learning_rate, time_left_s)``: a descent from ``starts``."""
 
 
 def adam_descent(
@@ -270,6 +292,87 @@ def adam_descent(
     return Descent(torch.stack(costs), torch.stack(points))
 
 
+def line_search_descent(
+    cost: Cost,
+    starts: torch.Tensor,
+    steps: int,
+    learning_rate: float,
+    time_left_s: float,
+    trials: int = 5,
+) -> Descent:
+    """Rounds of one gradient and a line search along it, from ``starts`` (S, D).
+
+    A round takes every start's cost and gradient g at its point u, then scores ``trials``
+    points u + k * learning_rate * d, k = 1 .. trials, clamped to the box, along the
+    direction d = -g / max|g| (the negative gradient scaled so its largest component is 1;
+    a zero gradient gives no move), all S x trials of them in one call without a gradient.
+    The next round starts from each start's best point so far. Its spacing is that round's
+    times 2 where the farthest point was the best (the line goes on), over ``trials + 1``
+    where none beat u (the minimum along it is nearer than one spacing), else the same.
+
+    Each round is ``trials + 1`` of the ``steps``; a last round gets the steps left (at
+    least 2). As :func:`adam_descent`: a start's costs, gradient and points are its own, so
+    the starts may be split between processes with the same result; no new round starts
+    after ``time_left_s``.
+
+    Returns:
+        One row per step: a round's points u, then its trial points k = 1 .. trials.
+    """
+    deadline = time.perf_counter() + time_left_s
+    points = starts.detach().clone()
+    spacing = torch.full((len(points), 1), float(learning_rate), dtype=points.dtype)
+    rows_costs, rows_points = [], []
+    left = steps
+    while left >= 2 and time.perf_counter() <= deadline:
+        count = min(trials, left - 1)
+        variables = points.clone().requires_grad_(True)
+        costs = cost(variables)
+        costs.sum().backward()
+        gradient = variables.grad.detach()
+        costs = costs.detach().clone()
+        scale = gradient.abs().amax(dim=-1, keepdim=True)
+        direction = torch.where(scale > 0, -gradient / scale.clamp_min(torch.finfo(gradient.dtype).tiny), 0.0)
+        k = torch.arange(1, count + 1, dtype=points.dtype)[:, None, None]  # (count, 1, 1)
+        candidates = (points[None] + k * spacing[None] * direction[None]).clamp(-1, 1)  # (count, S, D)
+        with torch.no_grad():
+            trial_costs = cost(candidates.reshape(-1, points.shape[-1])).reshape(count, -1).clone()
+        rows_costs += [costs, *trial_costs]
+        rows_points += [points.clone(), *candidates]
+        best_trial = trial_costs.argmin(dim=0)  # (S,)
+        improved = trial_costs.gather(0, best_trial[None])[0] < costs
+        farthest = improved & (best_trial == count - 1)
+        chosen = candidates[best_trial, torch.arange(len(points))]
+        points = torch.where(improved[:, None], chosen, points)
+        factor = torch.where(farthest, 2.0, torch.where(improved, 1.0, 1.0 / (trials + 1)))
+        spacing = spacing * factor[:, None].to(spacing.dtype)
+        left -= count + 1
+    if not rows_costs:
+        return Descent(starts.new_zeros(0, len(starts)), starts.new_zeros(0, *starts.shape))
+    return Descent(torch.stack(rows_costs), torch.stack(rows_points))
+
+
+def descend_by_rule(
+    cost: Cost,
+    starts: torch.Tensor,
+    steps: int,
+    learning_rate: float,
+    time_left_s: float,
+    step_rule: str = "line_search",
+    trials: int = 5,
+) -> Descent:
+    """The descent ``step_rule`` names (:data:`STEP_RULES`), from ``starts`` on ``cost``
+    (``trials``: the line search's points per gradient).
+
+    Raises:
+        ValueError: Unknown rule.
+    """
+    if step_rule == "line_search":
+        return line_search_descent(cost, starts, steps, learning_rate, time_left_s, trials)
+    if step_rule == "adam":
+        return adam_descent(cost, starts, steps, learning_rate, time_left_s)
+    raise ValueError(f"unknown step_rule {step_rule!r} (expected one of {', '.join(STEP_RULES)})")
+
+
 def gradient_descent(
     cost: Cost,
     dimension: int,
@@ -279,11 +382,12 @@ def gradient_descent(
     *,
     descend: Descend | None = None,
 ) -> OptimiserResult:
-    """Random candidates (partly around ``prior``), then Adam from the best ``starts`` of them.
+    """Random candidates (partly around ``prior``), then a descent from the best ``starts``
+    of them (``budget.step_rule``'s: :func:`descend_by_rule`).
 
-    ``descend(starts, steps, learning_rate, time_left_s)``: runs the Adam steps
-    (:func:`adam_descent` on ``cost`` when None; a rollout pool splits the starts between its
-    workers, with the same result).
+    ``descend(starts, steps, learning_rate, time_left_s)``: runs that descent
+    (:func:`descend_by_rule` on ``cost`` when None; a rollout pool splits the starts between
+    its workers, with the same result: :meth:`models.planner._Scorer.descend`).
     """
     started = time.perf_counter()
     descent_samples = max(1, round(budget.samples * budget.descent_share))
@@ -297,7 +401,9 @@ def gradient_descent(
     best_u, best_cost = u[order[0]], float(costs[order[0]])
     history = [best_cost]
     steps = max(1, (budget.samples - evaluated) // starts)
-    descend = descend or functools.partial(adam_descent, cost)
+    descend = descend or functools.partial(
+        descend_by_rule, cost, step_rule=budget.step_rule, trials=budget.line_search_trials
+    )
     descent = descend(
         u[order[:starts]].clone(),
         steps,
@@ -328,7 +434,7 @@ def optimise(
 
     ``batches_per_call``: random shooting scores that many of its batches per call (the
     same result; see :func:`random_shooting`); the others' batches are their iterations.
-    ``descend``: gradient descent's Adam steps (see :func:`gradient_descent`).
+    ``descend``: gradient descent's descent (see :func:`gradient_descent`).
 
     Raises:
         ValueError: Unknown name.

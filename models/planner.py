@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import torch
 
 from models.batched_rollout import gripper_layouts_for, rollout_candidates
-from models.optimisers import Budget, Descent, Prior, adam_descent, optimise
+from models.optimisers import Budget, Descent, Prior, descend_by_rule, optimise
 from models.planning_scene import GoalParticles, PlanningScene
 from models.rigid import fit_rigid_transform
 from models.rollout_pool import RolloutPool, RolloutPoolError
@@ -238,15 +238,23 @@ def _rolled(
 class _Scorer:
     """The search's cost function: in ``pool``'s workers while no gradient is taken, else (or
     once the pool has failed: a warning, and the plan goes on) in this process; and gradient
-    descent's Adam steps (:meth:`descend`), in the workers too.
+    descent's descent (:meth:`descend`, by ``budget``'s step rule), in the workers too.
 
     ``watched`` (the prior's centre, normalised, float64): the optimisers score it as row 0 of
     their first batch, and its cost there is kept (:attr:`watched_cost`), so the plan need not
     score it again. Exact: a candidate's cost does not depend on the rest of its batch.
     """
 
-    def __init__(self, model, problem: PlanningProblem, pool: RolloutPool | None, watched=None):
+    def __init__(
+        self,
+        model,
+        problem: PlanningProblem,
+        pool: RolloutPool | None,
+        watched=None,
+        budget: Budget | None = None,
+    ):
         self.model, self.problem, self.watched = model, problem, watched
+        self.budget = budget or Budget()
         self.pool = pool if pool is not None and pool.accepts(model) else None
         self.prefix_cache: dict = {}
         self.watched_cost: float | None = None
@@ -269,15 +277,21 @@ class _Scorer:
         return predict(self.model, self.problem, physical, self.prefix_cache)
 
     def descend(self, starts: torch.Tensor, steps: int, learning_rate: float, time_left_s: float) -> Descent:
-        """Gradient descent's Adam steps (:func:`models.optimisers.adam_descent`): split
-        between the pool's workers if there is one (the same steps), else in this process."""
+        """Gradient descent's descent (:func:`models.optimisers.descend_by_rule`, by the
+        budget's step rule): split between the pool's workers if there is one (the same
+        steps), else in this process."""
         deadline = time.perf_counter() + time_left_s
+        rule, trials = self.budget.step_rule, self.budget.line_search_trials
         if self.pool is not None and not self.pool.closed:
             try:
-                return self.pool.descend(self.model, self.problem, starts, steps, learning_rate, time_left_s)
+                return self.pool.descend(
+                    self.model, self.problem, starts, steps, learning_rate, time_left_s, rule, trials
+                )
             except RolloutPoolError as error:
                 LOG.warning("%s; descending in the planning process", error)
-        return adam_descent(self, starts, steps, learning_rate, deadline - time.perf_counter())
+        return descend_by_rule(
+            self, starts, steps, learning_rate, deadline - time.perf_counter(), rule, trials
+        )
 
     def _costs(self, normalised: torch.Tensor) -> torch.Tensor:
         pool = self.pool
@@ -309,7 +323,7 @@ def plan(
     prior only): the best candidate must also beat the prior by the second model's margin
     in that model's prediction, or the prior is kept (``Plan.vetoed``). ``pool``: score the
     search's batches in its worker processes (:mod:`models.rollout_pool`; the same costs bit
-    for bit, so the same plan), run gradient descent's Adam steps there (its starts split
+    for bit, so the same plan), run gradient descent's descent there (its starts split
     between the workers: :meth:`_Scorer.descend`), and predict the chosen outcome there; the
     second opinion (2 candidates) stays in this process. The prior's cost comes from the
     search's first batch (:class:`_Scorer`).
@@ -317,7 +331,7 @@ def plan(
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
     centre = None if prior is None else prior.centre.to(torch.float64)
-    score = _Scorer(model, problem, pool, watched=centre)
+    score = _Scorer(model, problem, pool, watched=centre, budget=budget)
     result = optimise(
         optimiser,
         score,

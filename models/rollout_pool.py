@@ -17,7 +17,7 @@ Lifecycle: :class:`RolloutPool` starts its workers when it is made (forked where
 safe, in milliseconds; else spawned, a fresh interpreter each that imports torch and the
 models once, about 2-4 s, while the caller goes on: :func:`_default_start_method`);
 :meth:`RolloutPool.costs` sends each worker a contiguous share of the batch and
-gathers the costs in order (:meth:`RolloutPool.descend`: gradient descent's Adam steps, each
+gathers the costs in order (:meth:`RolloutPool.descend`: gradient descent's descent, each
 worker descending its share of the starts); :meth:`RolloutPool.close` (or leaving its ``with`` block, or
 the interpreter exiting) stops them. A model is sent to a worker once, the first time it
 is scored there, and is matched by identity afterwards: do not change a model's weights
@@ -47,7 +47,7 @@ from typing import Any
 
 import torch
 
-from models.optimisers import Descent, adam_descent
+from models.optimisers import Descent, descend_by_rule
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
 LOG = logging.getLogger(__name__)
@@ -124,15 +124,17 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
                     costs = candidate_costs(models[model_token], problems[problem_token], normalised, cache)
                 connection.send(("costs", costs))
             elif kind == "descend":
-                _, model_token, problem_token, starts, steps, learning_rate, time_left_s = message
+                _, model_token, problem_token, starts, steps, learning_rate, time_left_s, rule, trials = (
+                    message
+                )
                 models.move_to_end(model_token)
                 problems.move_to_end(problem_token)
                 cache = prefix_caches.setdefault((model_token, problem_token), {})
                 model, problem = models[model_token], problems[problem_token]
                 with torch.enable_grad():
-                    descent = adam_descent(
+                    descent = descend_by_rule(
                         lambda u: candidate_costs(model, problem, u, cache),  # noqa: B023 - used here only
-                        starts, steps, learning_rate, time_left_s,
+                        starts, steps, learning_rate, time_left_s, rule, trials,
                     )  # fmt: skip
                 connection.send(("descend", descent))
             elif kind == "predict":
@@ -289,11 +291,14 @@ class RolloutPool:
         steps: int,
         learning_rate: float,
         time_left_s: float,
+        step_rule: str = "line_search",
+        trials: int = 5,
     ) -> Descent:
-        """:func:`models.optimisers.adam_descent` on :func:`models.planner.candidate_costs`
-        from ``starts`` (S, D), the starts split between the workers, each share descended
-        in its worker (the gradient steps run there too); the same steps as in this process.
-        Where a worker ran out of time first, every share is cut to the steps all took.
+        """:func:`models.optimisers.descend_by_rule` (``step_rule``, ``trials``) on
+        :func:`models.planner.candidate_costs` from ``starts`` (S, D), the starts split between
+        the workers, each share descended in its worker (its gradients and points scored
+        there too); the same steps as in this process. Where a worker ran out of time first,
+        every share is cut to the steps all took.
 
         Raises:
             RolloutPoolError: As :meth:`costs`.
@@ -301,8 +306,9 @@ class RolloutPool:
         with self._lock:
             # A worker starts no step after time_left_s, and one step is like one batch.
             replies = self._scatter(
-                "descend", model, problem, starts, steps, learning_rate, time_left_s, extra_s=time_left_s
-            )
+                "descend", model, problem, starts, steps, learning_rate, time_left_s, step_rule, trials,
+                extra_s=time_left_s,
+            )  # fmt: skip
         taken = min(len(reply.costs) for reply in replies)
         return Descent(
             torch.cat([reply.costs[:taken] for reply in replies], dim=1),

@@ -68,12 +68,21 @@ def test_a_pool_scores_candidates_bit_for_bit_as_the_planning_process(problems, 
     assert pool.workers == 2 and not pool.closed
 
 
-@pytest.mark.parametrize("optimiser", ["cem", "random_shooting", "gradient_descent"])
-def test_a_plan_on_a_pool_is_the_plan_without_one(problems, pool, optimiser):
+@pytest.mark.parametrize(
+    ("optimiser", "step_rule"),
+    [
+        ("cem", "line_search"),
+        ("random_shooting", "line_search"),
+        ("gradient_descent", "line_search"),
+        ("gradient_descent", "adam"),
+    ],
+)
+def test_a_plan_on_a_pool_is_the_plan_without_one(problems, pool, optimiser, step_rule):
     """Gradient descent too: its starts are split between the workers, each share descended
-    in its worker (7 starts: an odd split; 60 random candidates, then 8 Adam steps)."""
+    in its worker (7 starts: an odd split; 96 random candidates, then 3 steps: Adam's, or
+    a line search's one round, a gradient and 2 points)."""
     model, problem = problems["transport"]
-    budget = Budget(samples=120, iterations=3, starts=7, time_limit_s=600)
+    budget = Budget(samples=120, iterations=3, starts=7, time_limit_s=600, step_rule=step_rule)
     alone = plan(model, problem, optimiser=optimiser, budget=budget, seed=5)
     pooled = plan(model, problem, optimiser=optimiser, budget=budget, seed=5, pool=pool)
     assert pooled.parameters == alone.parameters
@@ -160,7 +169,7 @@ def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problem
 
 
 def test_a_descent_may_take_longer_than_one_batch_reply(problems):
-    """A worker's share of the Adam steps is one reply that takes many batches' time: it is
+    """A worker's share of a descent is one reply that takes many batches' time: it is
     allowed the time left on top of ``reply_timeout_s`` (here 30 steps against 0.5 s)."""
     model, problem = problems["push"]
     starts = _candidates(problem, 4, 7)
