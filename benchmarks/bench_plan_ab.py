@@ -13,14 +13,18 @@ the last round, one operator per step: :func:`bench_planning.reference_path`), s
 gives the speed-up of the fused path. ``--optimiser`` picks another optimiser; ``--starts
 16,32`` runs each variant with each number of gradient-descent starts (``Budget.starts``),
 ``--descent-shares 0.5,0.2`` with each share of the samples spent on its steps
-(``Budget.descent_share``). Repeat r plans with seed r: fresh candidates, so fresh graph
+(``Budget.descent_share``), ``--step-rules adam,line_search`` with each of its step rules
+(``Budget.step_rule``), ``--line-search-trials 5,2`` with each number of line-search points
+per gradient (``Budget.line_search_trials``); each plan also prints its search's best cost, and the summary each
+variant's geometric mean of that cost against the first variant's, plan by plan. Repeat r plans with seed r: fresh candidates, so fresh graph
 shapes, as in a run.
 
 Usage::
 
     python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
         [--reference] [--optimiser cem|random_shooting|gradient_descent] [--workers 2 [--pool-only]]
-        [--starts 16,32] [--descent-shares 0.5,0.2] [--prior none|heuristic]
+        [--starts 16,32] [--descent-shares 0.5,0.2] [--step-rules adam,line_search]
+        [--line-search-trials 5,2] [--prior none|heuristic]
 """
 
 from __future__ import annotations
@@ -79,8 +83,22 @@ def main() -> int:
         default="",
         help="comma-separated gradient-descent shares of the samples, each a variant (default: Budget's)",
     )
+    parser.add_argument(
+        "--step-rules",
+        default="",
+        help="comma-separated gradient-descent step rules, each a variant (default: Budget's)",
+    )
+    parser.add_argument(
+        "--line-search-trials",
+        default="",
+        help="comma-separated line-search points per gradient, each a variant (default: Budget's)",
+    )
     args = parser.parse_args()
     starts = [int(value) for value in args.starts.split(",") if value] or [Budget().starts]
+    rules = [value for value in args.step_rules.split(",") if value] or [Budget().step_rule]
+    trials = [int(value) for value in args.line_search_trials.split(",") if value] or [
+        Budget().line_search_trials
+    ]
     shares = [float(value) for value in args.descent_shares.split(",") if value] or [Budget().descent_share]
     pool = RolloutPool(args.workers) if args.workers else None
     torch.set_num_threads(args.threads)
@@ -105,19 +123,31 @@ def main() -> int:
         problems = [part.problem for part in parts]
         # The cell's prior (the heuristic, its share of the samples, its trust margin) or none.
         priors = [planner.prior(part, args.prior) for planner, part in zip(planners, parts)]
-    # One variant per (descent share, starts, in-process or pool, checkpoint), in that nesting.
+    # One variant per (step rule, line-search points, descent share, starts, in-process or
+    # pool, checkpoint), in that nesting.
     placements = [None] if pool is None else ([pool] if args.pool_only else [None, pool])
     variants = []
-    for share, count, where in itertools.product(shares, starts, placements):
+    for rule, points, share, count, where in itertools.product(rules, trials, shares, starts, placements):
         for name, model, problem, prior in zip(names, models, problems, priors):
             label = name + (f" ({args.workers} workers)" if where is not None else "")
+            label += f" ({rule})" if len(rules) > 1 else ""
+            label += f" ({points} line-search points)" if len(trials) > 1 else ""
             label += f" ({count} starts)" if len(starts) > 1 else ""
             label += f" (descent share {share:g})" if len(shares) > 1 else ""
-            budget = Budget(samples=1000, iterations=5, time_limit_s=600, starts=count, descent_share=share)
+            budget = Budget(
+                samples=1000,
+                iterations=5,
+                time_limit_s=600,
+                starts=count,
+                descent_share=share,
+                step_rule=rule,
+                line_search_trials=points,
+            )
             variants.append((label, model, problem, prior, where, budget))
     if pool is not None:
         pool.wait_ready()
     times: list[list[float]] = [[] for _ in variants]
+    best_costs: list[list[float]] = [[] for _ in variants]
     for repeat in range(args.repeats):
         for index, (label, model, problem, prior, where, budget) in enumerate(variants):
             started = time.perf_counter()
@@ -125,16 +155,19 @@ def main() -> int:
                 model, problem, optimiser=args.optimiser, budget=budget, seed=repeat, prior=prior, pool=where
             )
             times[index].append(time.perf_counter() - started)
+            best_costs[index].append(result.history[-1])
             print(
                 f"repeat {repeat + 1}/{args.repeats} {label}: {times[index][-1]:.2f} s, "
                 f"cost {result.cost:.4g} (search's best {result.history[-1]:.4g})",
                 flush=True,
             )
     base = statistics.median(times[0])
-    for (name, *_), runs in zip(variants, times):
+    for (name, *_), runs, found in zip(variants, times, best_costs):
         median = statistics.median(runs)
+        ratios = [cost / first for cost, first in zip(found, best_costs[0])]
         print(f"{name}: median {median:.2f} s per {args.optimiser} plan of 1000 ({', '.join(f'{t:.2f}' for t in runs)}), "
-              f"{base / median:.2f}x the first")  # fmt: skip
+              f"{base / median:.2f}x the first; search's best cost {statistics.geometric_mean(ratios):.4f}x "
+              f"the first's (geometric mean; per plan {min(ratios):.4f}-{max(ratios):.4f})")  # fmt: skip
     if pool is not None:
         pool.close()
     return 0
