@@ -305,7 +305,8 @@ def line_search_descent(
     A round takes every start's cost and gradient g at its point u, then scores ``trials``
     points u + k * learning_rate * d, k = 1 .. trials, clamped to the box, along the
     direction d = -g / max|g| (the negative gradient scaled so its largest component is 1;
-    a zero gradient gives no move), all S x trials of them in one call without a gradient.
+    a zero gradient gives no move, a non-finite component none along it), all S x trials of
+    them in one call without a gradient.
     The next round starts from each start's best point so far. Its spacing is that round's
     times 2 where the farthest point was the best (the line goes on), over ``trials + 1``
     where none beat u (the minimum along it is nearer than one spacing), else the same.
@@ -328,7 +329,8 @@ def line_search_descent(
         variables = points.clone().requires_grad_(True)
         costs = cost(variables)
         costs.sum().backward()
-        gradient = variables.grad.detach()
+        # A non-finite component (e.g. 0 x inf) moves nothing along it, not to NaN points.
+        gradient = torch.nan_to_num(variables.grad.detach(), nan=0.0, posinf=0.0, neginf=0.0)
         costs = costs.detach().clone()
         scale = gradient.abs().amax(dim=-1, keepdim=True)
         direction = torch.where(scale > 0, -gradient / scale.clamp_min(torch.finfo(gradient.dtype).tiny), 0.0)

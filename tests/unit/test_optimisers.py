@@ -113,6 +113,17 @@ def test_line_search_does_not_move_a_start_whose_gradient_is_zero():
     assert float(descent.costs.abs().max()) == 0.0
 
 
+def test_line_search_moves_nothing_along_a_gradient_component_that_is_not_finite():
+    def kinked(u):  # a finite cost whose gradient along u[0] is 0 x inf = NaN where u[0] == 0
+        return quadratic(u) + 0.0 * u[:, 0].abs().sqrt()
+
+    starts = torch.tensor([[0.0, 0.2, 0.2, 0.2], [0.9, 0.2, 0.2, 0.2]], dtype=torch.float64)
+    descent = line_search_descent(kinked, starts, 6, 0.05, 60.0)
+    assert torch.isfinite(descent.points).all() and torch.isfinite(descent.costs).all()
+    assert float(descent.points[:, 0, 0].abs().max()) == 0.0  # not along the NaN component
+    assert float(descent.costs[1:, 0].min()) < float(descent.costs[0, 0])  # downhill along the rest
+
+
 def test_adam_descent_scores_the_same_points_as_a_full_adam_loop():
     starts = torch.rand(8, 4, generator=torch.Generator().manual_seed(3), dtype=torch.float64) * 2 - 1
     descent = adam_descent(quadratic, starts, 5, 0.05, 60.0)
