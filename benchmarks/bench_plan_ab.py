@@ -15,13 +15,14 @@ gives the speed-up of the fused path. ``--optimiser`` picks another optimiser; `
 ``--descent-shares 0.5,0.2`` with each share of the samples spent on its steps
 (``Budget.descent_share``), ``--step-rules adam,line_search`` with each of its step rules
 (``Budget.step_rule``), ``--line-search-trials 5,2`` with each number of line-search points
-per gradient (``Budget.line_search_trials``); each plan also prints its search's best cost, and the summary each
-variant's geometric mean of that cost against the first variant's, plan by plan. Repeat r plans with seed r: fresh candidates, so fresh graph
-shapes, as in a run.
+per gradient (``Budget.line_search_trials``); each plan also prints its search's best
+cost, and the summary each variant's geometric mean of that cost against the first
+variant's, plan by plan. Repeat r plans with seed r (``--first-seed N``: seed N + r, fresh
+plans for a second look): fresh candidates, so fresh graph shapes, as in a run.
 
 Usage::
 
-    python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--threads 2]
+    python benchmarks/bench_plan_ab.py SKILL CHECKPOINT [CHECKPOINT ...] [--repeats 5] [--first-seed 0] [--threads 2]
         [--reference] [--optimiser cem|random_shooting|gradient_descent] [--workers 2 [--pool-only]]
         [--starts 16,32] [--descent-shares 0.5,0.2] [--step-rules adam,line_search]
         [--line-search-trials 5,2] [--prior none|heuristic]
@@ -59,6 +60,7 @@ def main() -> int:
     parser.add_argument("skill", choices=["sweep", "push", "transport"])
     parser.add_argument("checkpoints", nargs="+", type=Path)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--first-seed", type=int, default=0, help="repeat r plans with seed first-seed + r")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--cell", default="cell_configs/shelf_035.yaml")
     parser.add_argument("--reference", action="store_true", help="also each checkpoint on the reference path")
@@ -152,7 +154,13 @@ def main() -> int:
         for index, (label, model, problem, prior, where, budget) in enumerate(variants):
             started = time.perf_counter()
             result = plan(
-                model, problem, optimiser=args.optimiser, budget=budget, seed=repeat, prior=prior, pool=where
+                model,
+                problem,
+                optimiser=args.optimiser,
+                budget=budget,
+                seed=args.first_seed + repeat,
+                prior=prior,
+                pool=where,
             )
             times[index].append(time.perf_counter() - started)
             best_costs[index].append(result.history[-1])
