@@ -62,9 +62,12 @@ class Budget:
             ``line_search`` (:func:`line_search_descent`: per round, one gradient and
             ``line_search_trials`` points along it, scored together without a gradient) or
             ``adam`` (:func:`adam_descent`: every step but the last takes a gradient). A
-            candidate with a gradient costs 2.7-3.2x one without at these batch sizes, so the
-            line search spends 1 of each 6 steps on a gradient, not 5 of 6. See the README
-            (Planning: Speed now) for its plans' costs and times against Adam's.
+            candidate with a gradient costs 2.1-3.2x one without at 8-64 candidates (transport,
+            one thread), so the line search spends 1 of each 6 steps on a gradient, not 5 of
+            6: its plans took 0.70-0.79x Adam's time (around the cells' prior), and found
+            costs within about 1 % of Adam's (2 % lower on transport) on 36 plans (shelf_035, seeds 0-11 of each skill,
+            the shipped models on a 2-worker pool, no prior; 2026-12-13). README, Planning:
+            Speed now.
         line_search_trials: The line search's points per gradient (a round is one gradient
             and this many points: 5, so the default budget's 6 steps are one round, whose
             farthest point lies 5 learning rates away, as far as Adam's 5 steps can go).

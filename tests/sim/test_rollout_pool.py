@@ -170,14 +170,15 @@ def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problem
 
 def test_a_descent_may_take_longer_than_one_batch_reply(problems):
     """A worker's share of a descent is one reply that takes many batches' time: it is
-    allowed the time left on top of ``reply_timeout_s`` (here 30 steps against 0.5 s)."""
+    allowed the time left on top of ``reply_timeout_s`` (here 30 Adam steps against 0.5 s)."""
     model, problem = problems["push"]
     starts = _candidates(problem, 4, 7)
     with RolloutPool(2) as pool:  # started and warmed with the default timeout
         pool.costs(model, problem, starts)
         pool.reply_timeout_s = 0.5
         started = time.perf_counter()
-        descent = pool.descend(model, problem, starts, 30, 0.05, 600.0)
+        # Adam: 29 gradients (the line search would take 5 and finish within the 0.5 s).
+        descent = pool.descend(model, problem, starts, 30, 0.05, 600.0, step_rule="adam")
         elapsed = time.perf_counter() - started
         assert not pool.closed, pool.broken
     assert descent.costs.shape == (30, 4) and descent.points.shape == (30, 4, len(problem.space.names))
