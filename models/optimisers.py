@@ -309,10 +309,10 @@ def line_search_descent(
     points u + k * learning_rate * d, k = 1 .. trials, clamped to the box, along the
     direction d = -g / max|g| (the negative gradient scaled so its largest component is 1;
     a zero gradient gives no move, a non-finite component none along it), all S x trials of
-    them in one call without a gradient.
-    The next round starts from each start's best point so far. Its spacing is that round's
-    times 2 where the farthest point was the best (the line goes on), over ``trials + 1``
-    where none beat u (the minimum along it is nearer than one spacing), else the same.
+    them in one call without a gradient. The next round starts from each start's best point
+    so far. Its spacing is that round's times 2 where the farthest point was the best (the
+    line goes on), over ``trials + 1`` where none beat u (the minimum along it is nearer
+    than one spacing), else the same.
 
     Each round is ``trials + 1`` of the ``steps``; a last round gets the steps left (at
     least 2). As :func:`adam_descent`: a start's costs, gradient and points are its own, so
