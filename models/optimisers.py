@@ -290,9 +290,7 @@ def adam_descent(
         optimiser.step()
         with torch.no_grad():
             variables.clamp_(-1, 1)
-    if not costs:
-        return Descent(starts.new_zeros(0, len(starts)), starts.new_zeros(0, *starts.shape))
-    return Descent(torch.stack(costs), torch.stack(points))
+    return _stacked(costs, points, starts)
 
 
 def line_search_descent(
@@ -351,9 +349,14 @@ def line_search_descent(
         factor = torch.where(farthest, 2.0, torch.where(improved, 1.0, 1.0 / (trials + 1)))
         spacing = spacing * factor[:, None].to(spacing.dtype)
         left -= count + 1
-    if not rows_costs:
+    return _stacked(rows_costs, rows_points, starts)
+
+
+def _stacked(costs: list[torch.Tensor], points: list[torch.Tensor], starts: torch.Tensor) -> Descent:
+    """The :class:`Descent` of per-step rows (S,) and (S, D); empty (0 steps) if there are none."""
+    if not costs:
         return Descent(starts.new_zeros(0, len(starts)), starts.new_zeros(0, *starts.shape))
-    return Descent(torch.stack(rows_costs), torch.stack(rows_points))
+    return Descent(torch.stack(costs), torch.stack(points))
 
 
 def descend_by_rule(
