@@ -7,7 +7,7 @@ heuristic push) and its own shipped model, scores the same batches in turn, alte
 A B, B A, ... on one core. Prints each checkout's median time and the median and
 interquartile range of the per-pair ratios B / A, for a no-gradient batch of 100 candidates
 (what random shooting and CEM score) and a 16-start gradient step (forward and backward:
-gradient descent's Adam step on one worker), each on one thread; and with ``--kinds
+a gradient of gradient descent's 16 starts on one worker), each on one thread; and with ``--kinds
 plan-random_shooting,plan-cem,plan-gradient_descent`` whole plans of 1,000 candidates
 around the cell's heuristic prior, each checkout on its own rollout pool of ``--workers``
 processes (as the cells plan), one plan of A and one of B in turn.

@@ -18,10 +18,11 @@ machine is shared and noisy:
   fused no-gradient message passing of :mod:`models.message_passing`, the last round's
   object-to-gripper edges skipped), today's path on a rollout pool of ``--workers`` processes
   (:mod:`models.rollout_pool`, one core each; 0 skips it), and (with ``--compile``) compiled, after one untimed
-  warm-up plan (the first compiled plan recompiles for its batch shapes). NB: gradient descent
-  records a gradient, so its Adam steps run the reference message passing on every path
-  (edge rows padded, as the fused path pads them); on the pool path they run in the workers,
-  its starts split between them. NB: every path's plans keep a shared prefix's outcome
+  warm-up plan (the first compiled plan recompiles for its batch shapes). NB: gradient descent's
+  gradients (its line search's, one per start, or with ``step_rule="adam"`` its Adam steps)
+  run the reference message passing on every path (edge rows padded, as the fused path pads
+  them), the line search's points the path's own; on the pool path they run in the
+  workers, its starts split between them. NB: every path's plans keep a shared prefix's outcome
   across their batches (:func:`models.batched_rollout.rollout_candidates`' ``prefix_cache``;
   transport only); the fifth session's reference plans rolled it again for every batch.
 - ``--prior heuristic``: every plan searches around the cell's heuristic prior, as the cells'
