@@ -65,9 +65,9 @@ class Budget:
             candidate with a gradient costs 2.1-3.2x one without at 8-64 candidates (transport,
             one thread), so the line search spends 1 of each 6 steps on a gradient, not 5 of
             6: its plans took 0.70-0.79x Adam's time (around the cells' prior), and found
-            costs within about 1 % of Adam's (2 % lower on transport) on 36 plans (shelf_035, seeds 0-11 of each skill,
-            the shipped models on a 2-worker pool, no prior; 2026-12-13). README, Planning:
-            Speed now.
+            costs within about 1 % of Adam's (2 % lower on transport) on 36 plans
+            (shelf_035, seeds 0-11 of each skill, the shipped models on a 2-worker pool, no
+            prior; 2026-12-13). README, Planning: Speed now.
         line_search_trials: The line search's points per gradient (a round is one gradient
             and this many points: 5, so the default budget's 6 steps are one round, whose
             farthest point lies 5 learning rates away, as far as Adam's 5 steps can go).
@@ -86,10 +86,7 @@ class Budget:
     def __post_init__(self):
         if not 0 < self.descent_share < 1:
             raise ValueError(f"descent_share must lie in (0, 1), got {self.descent_share}")
-        if self.step_rule not in STEP_RULES:
-            raise ValueError(
-                f"unknown step_rule {self.step_rule!r} (expected one of {', '.join(STEP_RULES)})"
-            )
+        _check_step_rule(self.step_rule)
         if self.line_search_trials < 1:
             raise ValueError(f"line_search_trials must be at least 1, got {self.line_search_trials}")
 
@@ -376,9 +373,14 @@ def descend_by_rule(
     """
     if step_rule == "line_search":
         return line_search_descent(cost, starts, steps, learning_rate, time_left_s, trials)
-    if step_rule == "adam":
-        return adam_descent(cost, starts, steps, learning_rate, time_left_s)
-    raise ValueError(f"unknown step_rule {step_rule!r} (expected one of {', '.join(STEP_RULES)})")
+    _check_step_rule(step_rule)
+    return adam_descent(cost, starts, steps, learning_rate, time_left_s)
+
+
+def _check_step_rule(step_rule: str) -> None:
+    """Raises ValueError, one line, unless ``step_rule`` is one of :data:`STEP_RULES`."""
+    if step_rule not in STEP_RULES:
+        raise ValueError(f"unknown step_rule {step_rule!r} (expected one of {', '.join(STEP_RULES)})")
 
 
 def gradient_descent(
