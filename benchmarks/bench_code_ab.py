@@ -50,9 +50,9 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
     from executive.skill_planning import SkillPlanner
     from executive.skill_runner import CellSkills
     from models import planner
-    from models.optimisers import Budget
-    from models.rollout_pool import RolloutPool
-    from models.training import load_planning_model
+    from models.dynamics.training import load_planning_model
+    from models.planning.optimisers import Budget
+    from models.planning.rollout_pool import RolloutPool
 
     if not Path(planner.__file__).resolve().is_relative_to(checkout.resolve()):
         raise SystemExit(f"{checkout}: imported {planner.__file__} instead")

@@ -2,7 +2,7 @@
 
 Alternates plans of 1,000 candidates (CEM by default: 5 x 200; no prior unless ``--prior
 heuristic``) between the checkpoints, each loaded as the executive plans
-(:func:`models.training.load_planning_model`), on shelf_035 seed 0 (transport after the
+(:func:`models.dynamics.training.load_planning_model`), on shelf_035 seed 0 (transport after the
 heuristic push); prints each plan's time and cost (the plan's, and the search's best before
 the prior's trust margin), each variant's median and its speed against the first.
 Alternating in one process keeps the ratios meaningful on a shared, noisy machine, where the
@@ -49,10 +49,10 @@ from executive.config.loading import load_cell  # noqa: E402
 from executive.demonstrations import load_demonstration  # noqa: E402
 from executive.skill_planning import SkillPlanner  # noqa: E402
 from executive.skill_runner import CellSkills  # noqa: E402
-from models.optimisers import OPTIMISERS, Budget  # noqa: E402
-from models.planner import plan  # noqa: E402
-from models.rollout_pool import RolloutPool  # noqa: E402
-from models.training import load_planning_model  # noqa: E402
+from models.dynamics.training import load_planning_model  # noqa: E402
+from models.planning.optimisers import OPTIMISERS, Budget  # noqa: E402
+from models.planning.planner import plan  # noqa: E402
+from models.planning.rollout_pool import RolloutPool  # noqa: E402
 
 
 def main() -> int:

@@ -4,10 +4,10 @@ All figures come from one run on one machine, so their ratios are meaningful eve
 machine is shared and noisy:
 
 - ``baseline``: the pre-speed-work path, one candidate at a time through
-  :func:`models.evaluation.rollout`-style per-candidate Python collation, padded, float32.
-- ``batched``: :func:`models.batched_rollout.rollout_candidates` (tensor-only, no padding,
+  :func:`models.dynamics.evaluation.rollout`-style per-candidate Python collation, padded, float32.
+- ``batched``: :func:`models.planning.batched_rollout.rollout_candidates` (tensor-only, no padding,
   blocked edges, split first layer, one shared static node), float32, then bfloat16 (weights
-  held in bfloat16, :func:`models.training.load_planning_model`, as the executive plans), then
+  held in bfloat16, :func:`models.dynamics.training.load_planning_model`, as the executive plans), then
   bfloat16 with the key poses all candidates share rolled once (``share_prefix``,
   transport's first 7 of 14): all on the reference message passing; then today's path (the
   fused message passing, no object-to-gripper edges in the last round), then that
@@ -15,15 +15,15 @@ machine is shared and noisy:
 - seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, the best and the
   median of ``--plan-repeats`` plans (seeds 0, 1, ...: fresh candidates each): eager on the ``reference`` path (every edge of the last
   round, no fused kernels: the fifth session's starting point), eager on today's path (the
-  fused no-gradient message passing of :mod:`models.message_passing`, the last round's
+  fused no-gradient message passing of :mod:`models.dynamics.message_passing`, the last round's
   object-to-gripper edges skipped), today's path on a rollout pool of ``--workers`` processes
-  (:mod:`models.rollout_pool`, one core each; 0 skips it), and (with ``--compile``) compiled, after one untimed
+  (:mod:`models.planning.rollout_pool`, one core each; 0 skips it), and (with ``--compile``) compiled, after one untimed
   warm-up plan (the first compiled plan recompiles for its batch shapes). NB: gradient descent's
   gradients (its line search's, one per start, or with ``step_rule="adam"`` its Adam steps)
   run the reference message passing on every path (edge rows padded, as the fused path pads
   them), the line search's points the path's own; on the pool path they run in the
   workers, its starts split between them. NB: every path's plans keep a shared prefix's outcome
-  across their batches (:func:`models.batched_rollout.rollout_candidates`' ``prefix_cache``;
+  across their batches (:func:`models.planning.batched_rollout.rollout_candidates`' ``prefix_cache``;
   transport only); the fifth session's reference plans rolled it again for every batch.
 - ``--prior heuristic``: every plan searches around the cell's heuristic prior, as the cells'
   planner does (half the samples near it, where transport's item sits among the shelf
@@ -60,12 +60,12 @@ from executive.config.loading import load_cell  # noqa: E402
 from executive.demonstrations import load_demonstration  # noqa: E402
 from executive.skill_planning import CHECKPOINT_DIR, SkillPlanner  # noqa: E402
 from executive.skill_runner import CellSkills  # noqa: E402
-from models.batched_rollout import gripper_layouts_for, rollout_candidates  # noqa: E402
-from models.optimisers import OPTIMISERS, Budget  # noqa: E402
-from models.planner import plan  # noqa: E402
-from models.rollout_pool import RolloutPool  # noqa: E402
-from models.training import MAX_FIXTURES, MAX_OBJECTS, load_model, load_planning_model  # noqa: E402
-from models.transitions import collate  # noqa: E402
+from models.dynamics.training import MAX_FIXTURES, MAX_OBJECTS, load_model, load_planning_model  # noqa: E402
+from models.dynamics.transitions import collate  # noqa: E402
+from models.planning.batched_rollout import gripper_layouts_for, rollout_candidates  # noqa: E402
+from models.planning.optimisers import OPTIMISERS, Budget  # noqa: E402
+from models.planning.planner import plan  # noqa: E402
+from models.planning.rollout_pool import RolloutPool  # noqa: E402
 from skills.rotations import rotate_vector  # noqa: E402
 
 
@@ -135,8 +135,8 @@ def plan_seconds(model, problem, candidates: int, repeats: int, pool=None, prior
     """Per optimiser: the best and median seconds of ``repeats`` plans, candidates evaluated
     and the first plan's cost. Seeds 0, 1, ...: each plan draws new candidates, so new graph
     shapes, as plans in a run do (a repeated seed would find every kernel already built).
-    ``pool``: score on that :class:`models.rollout_pool.RolloutPool`; ``prior``: search
-    around it (:class:`models.optimisers.Prior`), as the cells' planner does."""
+    ``pool``: score on that :class:`models.planning.rollout_pool.RolloutPool`; ``prior``: search
+    around it (:class:`models.planning.optimisers.Prior`), as the cells' planner does."""
     row = {}
     for optimiser in OPTIMISERS:
         budget = Budget(samples=candidates, iterations=5, time_limit_s=600)
@@ -154,7 +154,7 @@ def plan_seconds(model, problem, candidates: int, repeats: int, pool=None, prior
 
 def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: float = 2.0) -> None:
     """A PNG bar chart: median seconds per plan, one group per skill and optimiser, one bar
-    per code path, with the ``target_s`` line (drawn with Pillow, as :mod:`models.figures`)."""
+    per code path, with the ``target_s`` line (drawn with Pillow, as :mod:`models.dynamics.figures`)."""
     from PIL import Image, ImageDraw
 
     colours = {

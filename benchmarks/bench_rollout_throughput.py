@@ -17,9 +17,9 @@ import time
 import numpy as np
 import torch
 
-from models.dynamics_data import load_dataset
-from models.training import MAX_FIXTURES, MAX_OBJECTS, load_model
-from models.transitions import collate, episode_transitions
+from models.dynamics.dataset import load_dataset
+from models.dynamics.training import MAX_FIXTURES, MAX_OBJECTS, load_model
+from models.dynamics.transitions import collate, episode_transitions
 
 
 def main() -> None:

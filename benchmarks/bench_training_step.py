@@ -15,8 +15,8 @@ import time
 import numpy as np
 import torch
 
-from models.particle_gnn import Normalisation
-from models.training import build_model, load_transitions
+from models.dynamics.particle_gnn import Normalisation
+from models.dynamics.training import build_model, load_transitions
 
 
 def main() -> None:

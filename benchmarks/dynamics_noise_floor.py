@@ -44,8 +44,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from executive import collect  # noqa: E402
 from executive.config.loading import load_cell  # noqa: E402
-from models.evaluation import bootstrap_mean  # noqa: E402
-from models.metrics import mse_mm2  # noqa: E402
+from models.dynamics.evaluation import bootstrap_mean  # noqa: E402
+from models.dynamics.metrics import mse_mm2  # noqa: E402
 
 COLLECTION_CELL = "cell_configs/collection.yaml"
 MODELS = ("ours", "ours_full", "robocraft", "object")
@@ -85,8 +85,8 @@ def replicate(task: tuple) -> dict:
 
 def model_errors(skill: str, episodes: list, checkpoint_dir: Path) -> dict[str, dict[int, float]]:
     """Table 1's per-episode MSE (mm^2) of each shipped model present."""
-    from models.evaluation import episode_errors
-    from models.training import load_model
+    from models.dynamics.evaluation import episode_errors
+    from models.dynamics.training import load_model
 
     errors = {}
     for kind in MODELS:
@@ -157,7 +157,7 @@ def main() -> int:
         parser.error("--replicates must be at least 2")
     from tqdm import tqdm
 
-    from models.dynamics_data import load_dataset
+    from models.dynamics.dataset import load_dataset
 
     data = args.data or Path("data") / args.skill / "test"
     root, recorded, _ = load_dataset(data)

@@ -28,9 +28,9 @@ from executive.config.loading import load_cell
 from executive.run_setup import load_planner_parts
 from executive.skill_planning import SkillPlanner
 from executive.skill_runner import CellSkills
-from models.optimisers import random_candidates
-from models.planner import candidate_costs, outcome_costs
-from models.training import load_model
+from models.dynamics.training import load_model
+from models.planning.costs import candidate_costs, outcome_costs
+from models.planning.optimisers import random_candidates
 
 CELL = "cell_configs/shelf_035.yaml"
 

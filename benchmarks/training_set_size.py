@@ -42,7 +42,7 @@ def _train_one(job: dict) -> dict:
     """Worker: one training run (one thread)."""
     import torch
 
-    from models.training import train
+    from models.dynamics.training import train
 
     torch.set_num_threads(1)
     started = time.perf_counter()
@@ -61,7 +61,7 @@ def _train_one(job: dict) -> dict:
 
 
 def shipped_overrides(path: Path) -> dict:
-    """The model settings of a shipped checkpoint, as :func:`models.training.train` overrides."""
+    """The model settings of a shipped checkpoint, as :func:`models.dynamics.training.train` overrides."""
     import torch
 
     config = dict(torch.load(path, map_location="cpu", weights_only=False)["config"])
@@ -141,7 +141,7 @@ def main() -> int:
     sizes = sorted(int(size) for size in args.sizes.split(",") if size)
     data = args.data or Path("data") / args.skill / "train"
     test = args.test or Path("data") / args.skill / "test"
-    from models.dynamics_data import load_dataset
+    from models.dynamics.dataset import load_dataset
 
     full = len(load_dataset(data, "train")[1])
     shipped_full = args.data is None  # the default data: its full set is the shipped checkpoint
@@ -174,8 +174,8 @@ def main() -> int:
                   f"{figures['train_time_s']:.0f} s, validation {figures['best_validation_loss']:.4f}", flush=True)  # fmt: skip
     import torch
 
-    from models.evaluation import episode_errors
-    from models.training import load_model
+    from models.dynamics.evaluation import episode_errors
+    from models.dynamics.training import load_model
 
     episodes = load_dataset(test)[1]
     results: dict[str, dict[int, float]] = {kind: {} for kind in kinds}

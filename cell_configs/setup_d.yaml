@@ -69,7 +69,7 @@ planner:
   samples: 1000
   iterations: 1
   time_limit_s: 10.0  # a cap: 1,000 candidates take 1.4-1.9 s per skill on 2 cores with 2 workers (benchmarks/bench_planning.py)
-  workers: 2  # processes that score candidates, one core each: the same plans, faster (models/rollout_pool.py)
+  workers: 2  # processes that score candidates, one core each: the same plans, faster (models/planning/rollout_pool.py)
 model:
   kind: ours
   second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)

@@ -73,7 +73,7 @@ planner:
   samples: 1000
   iterations: 1
   time_limit_s: 10.0  # a cap: 1,000 candidates take 1.4-1.9 s per skill on 2 cores with 2 workers (benchmarks/bench_planning.py)
-  workers: 2  # processes that score candidates, one core each: the same plans, faster (models/rollout_pool.py)
+  workers: 2  # processes that score candidates, one core each: the same plans, faster (models/planning/rollout_pool.py)
   # Search from the heuristic first (half the samples around it) and keep it unless the
   # model predicts a gain beyond its own test error (README, Planning). These are the defaults.
   prior: heuristic

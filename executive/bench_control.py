@@ -50,7 +50,7 @@ class TrialResult:
     decisions: dict[str, str] = field(default_factory=dict)  # per skill: a Plan.decision, or the method
 
 
-# A plan's decision (models.planner.Plan.decision), or the method that chose without planning.
+# A plan's decision (models.planning.planner.Plan.decision), or the method that chose without planning.
 DECISIONS = ("planned", "kept", "vetoed", "heuristic", "oracle")
 
 
@@ -61,7 +61,7 @@ def demonstration_for(skills: tuple[str, ...]):
 
 def _final_metrics(planner_parts, scene) -> tuple[float, float, float]:
     from executive.skill_planning import SkillPlanner
-    from models.metrics import chamfer_mm, emd_mm, mse_mm2
+    from models.dynamics.metrics import chamfer_mm, emd_mm, mse_mm2
 
     goal = planner_parts.particles_goal
     particles = SkillPlanner.particles_of(scene, planner_parts)
@@ -83,8 +83,8 @@ def _oracle_parameters(
     prior: str | None = None,
 ):
     """The GNN's best candidates (drawn as the planner draws them) re-scored in the simulator."""
-    from models.optimisers import random_candidates
-    from models.planner import candidate_costs, outcome_costs
+    from models.planning.costs import candidate_costs, outcome_costs
+    from models.planning.optimisers import random_candidates
 
     parts = planner.problem(skill, scene)
     problem = parts.problem
@@ -130,7 +130,7 @@ def run_control(
     """Runs every (cell, method, seed) chain; see the module docstring.
 
     ``prior`` (``heuristic`` or ``none``) overrides each cell's planner prior. ``pool``: a
-    :class:`models.rollout_pool.RolloutPool` that scores the planned methods' candidates
+    :class:`models.planning.rollout_pool.RolloutPool` that scores the planned methods' candidates
     (the caller owns it; the same plans, faster).
     """
     from executive.backends.sim.cell import SimCell

@@ -526,8 +526,8 @@ DEFAULT_CHECKPOINT_DIR = CHECKPOINT_DIR
 
 
 def command_train(args: argparse.Namespace) -> int:
-    from models.dynamics_data import DatasetError
-    from models.training import TrainingError, train
+    from models.dynamics.dataset import DatasetError
+    from models.dynamics.training import TrainingError, train
 
     overrides = {
         key: value
@@ -571,9 +571,9 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from models.dynamics_data import DatasetError, load_dataset
-    from models.evaluation import episode_errors, paired_bootstrap, static_errors, summarise
-    from models.training import TrainingError, load_model
+    from models.dynamics.dataset import DatasetError, load_dataset
+    from models.dynamics.evaluation import episode_errors, paired_bootstrap, static_errors, summarise
+    from models.dynamics.training import TrainingError, load_model
 
     if args.checkpoints:
         stems = [Path(path).stem for path in args.checkpoints]
@@ -627,7 +627,7 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
     if args.record:
-        from models.test_errors import record_test_errors
+        from models.dynamics.test_errors import record_test_errors
 
         record_test_errors(
             args.record,
@@ -638,7 +638,7 @@ def command_eval_dynamics(args: argparse.Namespace) -> int:
         )
         print(f"test errors recorded in {args.record}")
     if args.figure:
-        from models.figures import prediction_figure
+        from models.dynamics.figures import prediction_figure
 
         prediction_figure(models, episodes[: args.figure_episodes], args.figure)
         print(f"figure written to {args.figure}")

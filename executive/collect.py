@@ -13,7 +13,7 @@ wants. These draws come after the uniform ones, so f = 0 reproduces older datase
 exactly. Sweep and push start from the settled
 scene; transport first runs a heuristic push, unrecorded, and is skipped if that push leaves
 no graspable overhang. The skill then runs in the simulator and the scene is recorded at the
-start and at every key pose reached (see :mod:`models.dynamics_data` for the format).
+start and at every key pose reached (see :mod:`models.dynamics.dataset` for the format).
 
 Episodes that cannot be recorded (no scene fits, objects interpenetrate, an object leaves
 the workspace, a simulator error) are written as ``skipped`` with their reason. Workers run
@@ -313,7 +313,7 @@ def collect(
     """
     from tqdm import tqdm
 
-    from models.dynamics_data import DatasetError, completed_indices, open_for_writing, write_episode
+    from models.dynamics.dataset import DatasetError, completed_indices, open_for_writing, write_episode
 
     try:
         cell = load_cell(cell_path)

@@ -69,16 +69,16 @@ def load_planner_parts(cell: LoadedCell, kind: str | None = None):
 
 
 def start_pool(cell: LoadedCell, workers: int | None = None):
-    """A :class:`models.rollout_pool.RolloutPool` of ``workers`` processes (default: the
+    """A :class:`models.planning.rollout_pool.RolloutPool` of ``workers`` processes (default: the
     cell's ``planner.workers``), or None for 0. The caller closes it."""
-    from models.rollout_pool import RolloutPool
+    from models.planning.rollout_pool import RolloutPool
 
     workers = cell.config.planner.workers if workers is None else workers
     return RolloutPool(workers) if workers > 0 else None
 
 
 def _load(path, compile_propagation: bool):
-    from models.training import TrainingError, load_planning_model
+    from models.dynamics.training import TrainingError, load_planning_model
 
     try:
         return load_planning_model(path, compile_propagation=compile_propagation)
@@ -88,8 +88,8 @@ def _load(path, compile_propagation: bool):
 
 def fill_goal_errors(report: dict[str, Any], planner, parts, scene) -> None:
     """Per object, the RMS distance (mm) of its particles to the last planned step's goal."""
-    from models.planner import goal_error_mm
-    from models.planning_scene import GoalParticles
+    from models.planning.costs import goal_error_mm
+    from models.planning.scene import GoalParticles
 
     goal = parts.particles_goal
     particles = planner.particles_of(scene, parts)

@@ -19,11 +19,12 @@ import torch
 
 from executive.config.loading import CHECKPOINT_DIR, LoadedCell
 from executive.skill_runner import PRIMITIVES, CellSkills
-from models.optimisers import Budget, Prior
-from models.planner import Plan, PlanningProblem, SecondOpinion, goal_error_mm, plan
-from models.planning_scene import GoalParticles, goal_particles, planning_scene
-from models.rollout_pool import RolloutPool
-from models.training import load_model
+from models.dynamics.training import load_model
+from models.planning.costs import PlanningProblem, goal_error_mm
+from models.planning.optimisers import Budget, Prior
+from models.planning.planner import Plan, SecondOpinion, plan
+from models.planning.rollout_pool import RolloutPool
+from models.planning.scene import GoalParticles, goal_particles, planning_scene
 from skills.context import SkillContext
 from skills.goals import Demonstration, SkillGoal, goals_for
 from skills.heuristics import heuristic_parameters
@@ -89,7 +90,7 @@ class SkillPlanner:
         models: Per skill, a loaded dynamics model.
         second_opinions: Per skill, a second model that must confirm a plan's gain over the
             heuristic (none by default).
-        pool: Worker processes that score the searches' candidates (:mod:`models.rollout_pool`;
+        pool: Worker processes that score the searches' candidates (:mod:`models.planning.rollout_pool`;
             owned by the caller, who closes it); None scores them in this process.
     """
 

@@ -316,7 +316,7 @@ class PlannerBudget(StrictModel):
     # ``test_error``: keep the prior unless the model predicts a gain larger than its own
     # measured test MSE (models/checkpoints/test_errors.json); ``none``: the best prediction wins.
     trust_margin: Literal["test_error", "none"] = "test_error"
-    # Processes that score the search's candidates, one CPU core each (models/rollout_pool.py):
+    # Processes that score the search's candidates, one CPU core each (models/planning/rollout_pool.py):
     # the same plans bit for bit, 1.1-1.3x faster on 2 cores than torch's 2 threads in one
     # process. 0: score in the planning process. Started once per run, about 2 s, while the
     # simulator loads.

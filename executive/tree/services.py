@@ -131,8 +131,8 @@ class CellServices:
         return PlannedParameters(skill=request.skill, source="heuristic", parameters=parameters)
 
     def plan(self, request: SkillRequest, scene: SceneState, seed: int) -> PlannedParameters:
-        from models.optimisers import Budget
-        from models.planner import plan
+        from models.planning.optimisers import Budget
+        from models.planning.planner import plan
 
         if self.planner is None:
             raise RuntimeError("this run has no planner (heuristic mode)")

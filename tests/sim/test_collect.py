@@ -4,7 +4,7 @@ import numpy as np
 
 from executive.collect import plan_episode
 from executive.config.loading import load_cell
-from models.dynamics_data import load_dataset
+from models.dynamics.dataset import load_dataset
 from tests.cli_helpers import run_executive
 
 

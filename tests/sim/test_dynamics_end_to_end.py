@@ -94,7 +94,7 @@ def test_bad_checkpoint_is_a_clear_error(dataset, tmp_path):
 def test_a_retrained_checkpoint_can_be_evaluated_and_its_error_re_recorded(dataset, tmp_path):
     """Regression: eval-dynamics refused a checkpoint changed since its error was recorded,
     so the command the refusal names could not fix it."""
-    from models.test_errors import test_error_of
+    from models.dynamics.test_errors import test_error_of
 
     checkpoint, record = tmp_path / "push_ours.pt", tmp_path / "test_errors.json"
 
@@ -113,7 +113,7 @@ def test_a_retrained_checkpoint_can_be_evaluated_and_its_error_re_recorded(datas
 
 
 def test_a_model_on_a_subset_of_the_gripper_particles_trains_plans_and_evaluates(dataset, tmp_path):
-    from models.training import load_model
+    from models.dynamics.training import load_model
 
     checkpoint = tmp_path / "push_ours.pt"
     trained = run_executive("train", "--skill", "push", "--model", "ours", "--data", str(dataset), "--out",

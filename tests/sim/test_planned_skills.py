@@ -75,8 +75,8 @@ def test_the_trust_margin_keeps_the_heuristic_unless_the_predicted_gain_exceeds_
     """A margin larger than any cost keeps the prior; margin 0 takes the best prediction."""
     import dataclasses
 
-    from models.optimisers import Budget
-    from models.planner import plan
+    from models.planning.optimisers import Budget
+    from models.planning.planner import plan
 
     cell = load_cell("cell_configs/shelf_035.yaml")
     demonstration = demonstration_for(("push", "transport"))
@@ -104,9 +104,10 @@ def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
     import dataclasses
 
     from executive.skill_planning import default_checkpoint
-    from models.optimisers import Budget
-    from models.planner import candidate_costs, plan
-    from models.training import load_model
+    from models.dynamics.training import load_model
+    from models.planning.costs import candidate_costs
+    from models.planning.optimisers import Budget
+    from models.planning.planner import plan
 
     cell = load_cell("cell_configs/shelf_035.yaml")
     demonstration = demonstration_for(("push", "transport"))

@@ -3,7 +3,7 @@
 A planning model's weights do not require a gradient (``load_planning_model``); the
 candidates' gradient through the real rollout must be the same, bit for bit, as with
 weights that do, and not zero. A planning model pads its edge rows while a gradient is taken
-(:meth:`models.message_passing.MessagePassingNetwork.propagate`); the gradient must be the
+(:meth:`models.dynamics.message_passing.MessagePassingNetwork.propagate`); the gradient must be the
 unpadded one, bit for bit.
 """
 
@@ -17,8 +17,8 @@ from executive.bench_control import demonstration_for
 from executive.config.loading import load_cell
 from executive.skill_planning import SkillPlanner, default_checkpoint
 from executive.skill_runner import CellSkills
-from models.planner import candidate_costs
-from models.training import load_planning_model
+from models.dynamics.training import load_planning_model
+from models.planning.costs import candidate_costs
 
 
 def _push_problem(model):

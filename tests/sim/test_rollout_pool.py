@@ -20,10 +20,11 @@ from executive.bench_control import demonstration_for
 from executive.config.loading import load_cell
 from executive.skill_planning import SkillPlanner, default_checkpoint
 from executive.skill_runner import CellSkills
-from models.optimisers import Budget
-from models.planner import candidate_costs, plan
-from models.rollout_pool import RolloutPool, RolloutPoolError
-from models.training import load_planning_model
+from models.dynamics.training import load_planning_model
+from models.planning.costs import candidate_costs
+from models.planning.optimisers import Budget
+from models.planning.planner import plan
+from models.planning.rollout_pool import RolloutPool, RolloutPoolError
 
 CELL = "cell_configs/shelf_035.yaml"
 
@@ -97,7 +98,7 @@ def test_a_dead_worker_closes_the_pool_and_the_plan_goes_on_in_process(problems,
     pool.wait_ready()
     pool._processes[1].kill()  # as the kernel's OOM killer would
     pool._processes[1].join()
-    with caplog.at_level(logging.WARNING, logger="models.planner"):
+    with caplog.at_level(logging.WARNING, logger="models.planning.planner"):
         pooled = plan(model, problem, optimiser=optimiser, budget=budget, seed=2, pool=pool)
     assert pool.closed and "rollout worker 1 exited" in pool.broken
     assert any("rollout worker 1 exited" in record.getMessage() for record in caplog.records)
@@ -125,8 +126,8 @@ def test_a_compiled_model_stays_in_the_planning_process(problems):
 
 @pytest.mark.parametrize("optimiser", ["random_shooting", "cem", "gradient_descent"])
 def test_a_plan_takes_its_priors_cost_from_the_first_batch_exactly(problems, pool, optimiser, monkeypatch):
-    import models.planner as planner_module
-    from models.optimisers import Prior
+    import models.planning.planner as planner_module
+    from models.planning.optimisers import Prior
 
     model, problem = problems["transport"]
     centre = torch.tensor([0.2, -0.4, 0.1, 0.0], dtype=torch.float64)
@@ -160,7 +161,7 @@ def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problem
         return descend(*args, **kwargs)
 
     monkeypatch.setattr(pool, "descend", dying)
-    with caplog.at_level(logging.WARNING, logger="models.planner"):
+    with caplog.at_level(logging.WARNING, logger="models.planning.planner"):
         pooled = plan(model, problem, optimiser="gradient_descent", budget=budget, seed=3, pool=pool)
     assert pool.closed and "rollout worker 1" in pool.broken
     assert any("descending in the planning process" in record.getMessage() for record in caplog.records)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from models.batched_rollout import rollout_candidates, shared_prefix_length
-from models.particle_gnn import GNNConfig, Normalisation, ParticleGNN
-from models.planning_scene import PlanningScene
+from models.dynamics.particle_gnn import GNNConfig, Normalisation, ParticleGNN
+from models.planning.batched_rollout import rollout_candidates, shared_prefix_length
+from models.planning.scene import PlanningScene
 
 OBJECTS, PARTICLES, FIXTURES, GRIPPER = 3, 8, 2, 6
 

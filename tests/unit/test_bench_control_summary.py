@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from executive.bench_control import TrialResult, markdown, summarise
-from models.planner import Plan
+from models.planning.planner import Plan
 
 
 def _plan(*, kept_prior: bool = False, vetoed: bool = False) -> Plan:

@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from models.dynamics_data import (
+from models.dynamics.dataset import (
     FILE_NAME,
     DatasetError,
     completed_indices,
@@ -116,7 +116,7 @@ def test_loader_rejects_inconsistent_frames(tmp_path):
 def test_the_gripper_subset_keeps_as_many_particles_on_every_finger_box():
     import dataclasses
 
-    from models.transitions import gripper_subset
+    from models.dynamics.transitions import gripper_subset
 
     @dataclasses.dataclass(frozen=True)
     class Frames:  # stands in for an Episode: the one field gripper_subset reads and replaces

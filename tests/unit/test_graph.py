@@ -2,7 +2,7 @@
 
 import torch
 
-from models.graph import (
+from models.dynamics.graph import (
     DYNAMIC,
     DYNAMIC_STATIC,
     GRIPPER,
@@ -93,7 +93,7 @@ def _blocked_scene(seed: int, b: int, m: int, p: int, f: int, g: int):
 
 
 def test_blocked_edges_equal_the_reference():
-    from models.graph import build_edges_blocked
+    from models.dynamics.graph import build_edges_blocked
 
     b, m, p, f, g = 3, 3, 6, 2, 5
     dynamic, static, gripper, dynamic_valid, static_valid = _blocked_scene(0, b, m, p, f, g)
@@ -132,7 +132,7 @@ def test_blocked_edges_equal_the_reference():
 def test_the_per_object_block_path_forms_the_same_edges_in_the_same_order():
     """Objects stored as blocks of P particles take the intra-object fast path; relabelled
     (the same grouping, labels not 0, 1, ... in order) they take the general one."""
-    from models.graph import build_edges_blocked
+    from models.dynamics.graph import build_edges_blocked
 
     b, m, p, f, g = 4, 3, 6, 2, 5
     dynamic, static, gripper, dynamic_valid, static_valid = _blocked_scene(1, b, m, p, f, g)
@@ -148,7 +148,7 @@ def test_the_per_object_block_path_forms_the_same_edges_in_the_same_order():
 
 
 def test_nearest_skips_empty_rows_and_keeps_topk_order():
-    from models.graph import _nearest
+    from models.dynamics.graph import _nearest
 
     generator = torch.Generator().manual_seed(2)
     distance = torch.rand(5, 7, 9, generator=generator)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from models.message_passing import MessagePassingNetwork, fused_path_available
+from models.dynamics.message_passing import MessagePassingNetwork, fused_path_available
 
 pytestmark = pytest.mark.skipif(not fused_path_available(), reason="this torch build has no oneDNN")
 

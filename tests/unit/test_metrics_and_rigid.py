@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from models.metrics import chamfer_mm, emd_mm, mse_mm2
-from models.rigid import fit_rigid_transform, rigidify
+from models.dynamics.metrics import chamfer_mm, emd_mm, mse_mm2
+from models.dynamics.rigid import fit_rigid_transform, rigidify
 
 
 def test_mse_by_hand():

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from models.optimisers import (
+from models.planning.optimisers import (
     OPTIMISERS,
     Budget,
     Prior,

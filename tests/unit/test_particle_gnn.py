@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from models.particle_gnn import GNNConfig, Normalisation, ParticleGNN
-from models.transitions import TransitionBatch
+from models.dynamics.particle_gnn import GNNConfig, Normalisation, ParticleGNN
+from models.dynamics.transitions import TransitionBatch
 
 BATCH, OBJECTS, PARTICLES, FIXTURES, GRIPPER = 3, 4, 6, 3, 5
 

@@ -15,11 +15,11 @@ import time
 
 import pytest
 
-from models.rollout_pool import RolloutPool, available_cores
+from models.planning.rollout_pool import RolloutPool, available_cores
 
 ORPHAN_SCRIPT = """
 import os, signal, sys
-from models.rollout_pool import RolloutPool, available_cores
+from models.planning.rollout_pool import RolloutPool, available_cores
 pool = RolloutPool(2, start_method=sys.argv[1])
 pool.wait_ready()
 print(" ".join(str(p.pid) for p in pool._processes), flush=True)
@@ -72,7 +72,7 @@ def test_a_pool_refuses_nonsense_sizes():
 
 
 def test_more_workers_than_cores_is_allowed_but_named(caplog):
-    with caplog.at_level("WARNING", logger="models.rollout_pool"):
+    with caplog.at_level("WARNING", logger="models.planning.rollout_pool"):
         with RolloutPool(available_cores() + 1, start_method="fork") as pool:
             pool.wait_ready()
     assert any("share cores" in record.getMessage() for record in caplog.records)

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from models.test_errors import FORMAT, RecordedErrorsError, read_test_errors, record_test_errors
+from models.dynamics.test_errors import FORMAT, RecordedErrorsError, read_test_errors, record_test_errors
 
 
 def test_record_then_read_merges_by_checkpoint_file_name(tmp_path):
@@ -42,7 +42,7 @@ def test_the_shipped_checkpoints_have_their_test_errors():
 
 
 def test_a_checkpoint_changed_since_its_error_was_recorded_is_refused(tmp_path):
-    from models.test_errors import test_error_of
+    from models.dynamics.test_errors import test_error_of
 
     checkpoint = tmp_path / "push_ours.pt"
     checkpoint.write_bytes(b"the weights measured")
@@ -58,7 +58,7 @@ def test_a_checkpoint_changed_since_its_error_was_recorded_is_refused(tmp_path):
 
 def test_the_shipped_test_errors_belong_to_the_shipped_checkpoints():
     from executive.skill_planning import CHECKPOINT_DIR
-    from models.test_errors import test_error_of
+    from models.dynamics.test_errors import test_error_of
 
     payload = json.loads((CHECKPOINT_DIR / "test_errors.json").read_text())
     for name, entry in payload["checkpoints"].items():

@@ -22,7 +22,7 @@ from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample, sampl
 from executive.backends.sim.stowing_env import SHELF_BODY_NAME, CellLayout, StowingCellEnv
 from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
 from executive.config.loading import LoadedCell
-from models.particles import SolidPart, sample_particles
+from models.dynamics.particles import SolidPart, sample_particles
 from skills.scene import GripperState, ObjectState, SceneState, ShelfGeometry, matrix_to_quaternion
 
 SETTLE_WINDOW_STEPS = 100  # objects count as settled when, over this many physics steps,...

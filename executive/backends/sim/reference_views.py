@@ -23,7 +23,7 @@ from executive.backends.sim.scene_sampling import ObjectSpec, sample_scene
 from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
 from executive.backends.sim.textures import GRID_LAYOUT, GRID_SIZE, texture_file
 from executive.config.loading import LoadedCell
-from models.particles import SolidPart
+from models.dynamics.particles import SolidPart
 from perception.camera_model import Intrinsics, PinholeCamera
 from perception.faces import FACES, FaceName, face_corners_in_object_m, face_size_m
 from perception.object_database import ObjectDatabase, ObjectEntry

@@ -23,7 +23,7 @@ from executive.backends.sim.textures import texture_key
 from executive.config.catalog import CatalogObject
 from executive.config.loading import LoadedCell
 from executive.config.schema import ObjectChoice
-from models.particles import SolidPart
+from models.dynamics.particles import SolidPart
 from skills.scene import ObjectRole, matrix_to_quaternion, rotation_about
 
 _MAX_TILT_DRAWS = 200

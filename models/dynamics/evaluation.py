@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from models.dynamics_data import Episode
-from models.metrics import chamfer_mm, emd_mm, mse_mm2
-from models.training import MAX_FIXTURES, MAX_OBJECTS
-from models.transitions import collate, episode_transitions
+from models.dynamics.dataset import Episode
+from models.dynamics.metrics import chamfer_mm, emd_mm, mse_mm2
+from models.dynamics.training import MAX_FIXTURES, MAX_OBJECTS
+from models.dynamics.transitions import collate, episode_transitions
 
 
 @dataclass(frozen=True)

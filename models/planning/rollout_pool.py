@@ -27,7 +27,7 @@ sent once per plan and kept for its batches.
 Failure: a worker's exception comes back as :class:`RolloutPoolError` naming the worker and
 the error; a worker that dies, or does not answer within ``reply_timeout_s``, closes the
 pool (:attr:`RolloutPool.broken`) and raises it too. The planner then scores in-process
-(:func:`models.planner.plan`), so a plan never fails because a worker did. Workers ignore
+(:func:`models.planning.planner.plan`), so a plan never fails because a worker did. Workers ignore
 SIGINT (the planning process handles it) and exit when the planning process's end of
 their pipe closes, so an interrupted run leaves no process behind.
 """
@@ -47,7 +47,7 @@ from typing import Any
 
 import torch
 
-from models.optimisers import Descent, descend_by_rule
+from models.planning.optimisers import Descent, descend_by_rule
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
 LOG = logging.getLogger(__name__)
@@ -90,7 +90,7 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
         other.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(threads)
-    from models.planner import candidate_costs, predict  # imported here: a worker pays it at start
+    from models.planning.costs import candidate_costs, predict  # imported here: a worker pays it at start
 
     models: collections.OrderedDict[int, Any] = collections.OrderedDict()
     problems: collections.OrderedDict[int, Any] = collections.OrderedDict()
@@ -254,7 +254,7 @@ class RolloutPool:
                 self._ready[index] = True
 
     def costs(self, model: torch.nn.Module, problem, normalised: torch.Tensor) -> torch.Tensor:
-        """:func:`models.planner.candidate_costs` of ``normalised`` (B, D), split between
+        """:func:`models.planning.costs.candidate_costs` of ``normalised`` (B, D), split between
         the workers; (B,) costs, bit-identical to scoring in this process.
 
         Raises:
@@ -294,8 +294,8 @@ class RolloutPool:
         step_rule: str = "line_search",
         trials: int = 5,
     ) -> Descent:
-        """:func:`models.optimisers.descend_by_rule` (``step_rule``, ``trials``) on
-        :func:`models.planner.candidate_costs` from ``starts`` (S, D), the starts split between
+        """:func:`models.planning.optimisers.descend_by_rule` (``step_rule``, ``trials``) on
+        :func:`models.planning.costs.candidate_costs` from ``starts`` (S, D), the starts split between
         the workers, each share descended in its worker (its gradients and points scored
         there too); the same steps as in this process. Where a worker ran out of time first,
         every share is cut to the steps all took.
@@ -316,7 +316,7 @@ class RolloutPool:
         )
 
     def predict(self, model: torch.nn.Module, problem, physical: dict[str, float]) -> torch.Tensor:
-        """:func:`models.planner.predict` of one physical parameter vector, in the first
+        """:func:`models.planning.costs.predict` of one physical parameter vector, in the first
         worker (which holds the plan's shared prefix); (M, P, 3), bit-identical.
 
         Raises:

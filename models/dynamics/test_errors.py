@@ -3,7 +3,7 @@
 ``models/checkpoints/test_errors.json`` maps a checkpoint's file name to its rollout MSE on
 the dynamics test set (mm^2, mean over episodes, as in Table 1) and where it was measured.
 It is written by ``executive eval-dynamics ... --record models/checkpoints/test_errors.json``
-(see ``models/checkpoints/README.md``) and read by :func:`models.training.load_model`,
+(see ``models/checkpoints/README.md``) and read by :func:`models.dynamics.training.load_model`,
 which attaches the figure as ``model.test_mse_mm2`` (None for a checkpoint not listed).
 Each entry also holds the SHA-256 of the checkpoint file it was measured on: a checkpoint
 retrained or replaced since then is refused (:func:`test_error_of`) rather than planned

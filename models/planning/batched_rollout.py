@@ -2,10 +2,10 @@
 
 Every candidate starts from the same scene; at key pose k the gripper's particles sit at
 the pose commanded before (the current pose for k = 0) in the layout recorded for that key
-pose (:mod:`models.gripper_layout`) and move rigidly to key pose k. This is exactly how
-:func:`models.transitions.episode_transitions` builds training transitions, so planning
+pose (:mod:`models.dynamics.gripper_layout`) and move rigidly to key pose k. This is exactly how
+:func:`models.dynamics.transitions.episode_transitions` builds training transitions, so planning
 and training see the same graph. Tensors only (no per-candidate Python), chunked so the
-dense (B, N, N) distances of :func:`models.graph.build_edges` stay within memory; the whole
+dense (B, N, N) distances of :func:`models.dynamics.graph.build_edges` stay within memory; the whole
 rollout is differentiable with respect to the key poses (gradient-descent planning).
 
 Key poses that do not depend on the parameters (transport's grasp and lift, the first 7 of
@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import torch
 
-from models.planning_scene import PlanningScene
-from models.transitions import TransitionBatch
+from models.dynamics.transitions import TransitionBatch
+from models.planning.scene import PlanningScene
 from skills.rotations import rotate_vector
 
 

@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from models.dynamics_data import load_dataset
-from models.gripper_layout import layouts_from_episodes
-from models.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
-from models.test_errors import RecordedErrorsError, test_error_of
-from models.transitions import TransitionBatch, collate, episode_transitions, gripper_subset
+from models.dynamics.dataset import load_dataset
+from models.dynamics.gripper_layout import layouts_from_episodes
+from models.dynamics.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
+from models.dynamics.test_errors import RecordedErrorsError, test_error_of
+from models.dynamics.transitions import TransitionBatch, collate, episode_transitions, gripper_subset
 
 MAX_OBJECTS = 5  # 4 shelf objects and the item
 MAX_FIXTURES = 5  # table top, shelf board, two side walls, back wall
@@ -122,7 +122,7 @@ MODEL_KINDS = ("ours", "robocraft", "object")
 
 def model_from_config(config: GNNConfig, normalisation: Normalisation) -> torch.nn.Module:
     """The model class a config describes."""
-    from models.object_gnn import ObjectGNN
+    from models.dynamics.object_gnn import ObjectGNN
 
     return (
         ObjectGNN(config, normalisation) if config.variant == "object" else ParticleGNN(config, normalisation)
@@ -302,7 +302,7 @@ def load_planning_model(path: str | Path, *, compile_propagation: bool = False) 
     message passing ``torch.compile``d.
 
     The planner runs every model under bfloat16 autocast
-    (:func:`models.batched_rollout.rollout_candidates`), which otherwise re-casts each
+    (:func:`models.planning.batched_rollout.rollout_candidates`), which otherwise re-casts each
     float32 weight (and every sliced one) on every call; predictions are bit-identical and
     plans 5-15 % faster. Such a model must be run under bfloat16 autocast.
 
@@ -321,7 +321,7 @@ def load_model(path: str | Path, *, test_error: bool = True) -> torch.nn.Module:
 
     The model gets ``gripper_layouts`` (per key-pose label), ``figures`` (its training run)
     and ``test_mse_mm2`` (its measured test error from ``test_errors.json`` beside it,
-    :mod:`models.test_errors`; None if not measured). ``test_error=False`` (the evaluator,
+    :mod:`models.dynamics.test_errors`; None if not measured). ``test_error=False`` (the evaluator,
     which measures that error) skips it: ``test_mse_mm2`` is None and a checkpoint changed
     since its error was recorded loads.
 

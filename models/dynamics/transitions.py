@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from models.dynamics_data import Episode
+from models.dynamics.dataset import Episode
 from skills.scene import quaternion_to_matrix
 
 

@@ -1,7 +1,7 @@
 """The particle GNN (the paper's "Ours") and its RoboCraft ablation.
 
 Nodes are particles of the dynamic objects, the static fixtures and the gripper (see
-:mod:`models.graph`). Node features: kind (one-hot), offset from the object's centre,
+:mod:`models.dynamics.graph`). Node features: kind (one-hot), offset from the object's centre,
 planned gripper motion (gripper nodes), whether the particle belongs to the item, and a
 constant gravity feature. Edge features: relative position and distance (in units of the
 relation's radius) and the relation type. Encoders, ``propagation_steps`` rounds of message
@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from models.graph import (
+from models.dynamics.graph import (
     DYNAMIC,
     GRIPPER,
     GRIPPER_OBJECT,
@@ -34,9 +34,9 @@ from models.graph import (
     STATIC,
     build_edges_blocked,
 )
-from models.message_passing import MessagePassingNetwork
-from models.rigid import rigidify
-from models.transitions import TransitionBatch
+from models.dynamics.message_passing import MessagePassingNetwork
+from models.dynamics.rigid import rigidify
+from models.dynamics.transitions import TransitionBatch
 
 NODE_FEATURES = 3 + 3 + 3 + 1 + 1
 EDGE_FEATURES = 3 + 1 + RELATIONS
@@ -61,9 +61,9 @@ class GNNConfig:
         particles_per_object: Particles used per object (a prefix of the recorded ones,
             which are uniform samples, so any prefix is too); None uses all.
         object_pooling: Pool each rigid object's particle latents every round (see
-            :mod:`models.message_passing`); False in checkpoints made before it existed.
+            :mod:`models.dynamics.message_passing`); False in checkpoints made before it existed.
         gripper_particles: Gripper particles used per frame (a strided subset of the
-            recorded ones, :func:`models.transitions.gripper_subset`); None uses all.
+            recorded ones, :func:`models.dynamics.transitions.gripper_subset`); None uses all.
     """
 
     variant: str = "ours"
@@ -131,7 +131,7 @@ class ParticleGNN(MessagePassingNetwork):
         self.normalisation = normalisation
         # The distance within which a gripper particle forms an edge with an object particle:
         # beyond it the gripper cannot change the objects' prediction, so
-        # :mod:`models.batched_rollout` shares the prediction of candidates that have touched
+        # :mod:`models.planning.batched_rollout` shares the prediction of candidates that have touched
         # nothing (None turns that off).
         self.gripper_reach_m: float | None = config.gripper_radius_m
 

@@ -100,7 +100,7 @@ class Prior:
         fraction: Share of each batch of random samples drawn around it instead (0-1).
         spread: Std of those samples per dimension, as a fraction of the box's width (the
             box [-1, 1] is 2 wide, so 0.15 is a std of 0.3 normalised).
-        margin: Trust margin in cost units: :func:`models.planner.plan` keeps the centre
+        margin: Trust margin in cost units: :func:`models.planning.planner.plan` keeps the centre
             unless the best candidate is predicted to cost at least this much less.
     """
 
@@ -261,7 +261,7 @@ def adam_descent(
 
     A start's gradient is its own cost's alone (the costs of a batch do not depend on each
     other's rows) and Adam's update is elementwise, so the starts may be split between
-    processes and each share descended apart (:meth:`models.rollout_pool.RolloutPool.descend`):
+    processes and each share descended apart (:meth:`models.planning.rollout_pool.RolloutPool.descend`):
     the same steps. Starts no new step after ``time_left_s``.
 
     The last step only scores its points, without a gradient: the update after it would
@@ -397,7 +397,7 @@ def gradient_descent(
 
     ``descend(starts, steps, learning_rate, time_left_s)``: runs that descent
     (:func:`descend_by_rule` on ``cost`` when None; a rollout pool splits the starts between
-    its workers, with the same result: :meth:`models.planner._Scorer.descend`).
+    its workers, with the same result: :meth:`models.planning.planner._Scorer.descend`).
     """
     started = time.perf_counter()
     descent_samples = max(1, round(budget.samples * budget.descent_share))

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import torch
 
-from models.message_passing import MessagePassingNetwork
-from models.particle_gnn import GNNConfig, Normalisation
-from models.transitions import TransitionBatch
+from models.dynamics.message_passing import MessagePassingNetwork
+from models.dynamics.particle_gnn import GNNConfig, Normalisation
+from models.dynamics.transitions import TransitionBatch
 
 NODE_FEATURES = 3 + 6 + 1 + 3
 

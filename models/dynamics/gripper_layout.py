@@ -5,14 +5,14 @@ frame changes with the finger opening (open, closed on nothing, closed on the it
 planner knows the key poses it will command but not the finger openings the robot will
 reach, so it uses, for key pose k of a skill, the median layout recorded when that key
 pose was reached in the training data (the label ``start`` for the scene before the skill).
-The layouts are computed in :func:`models.training.train` and stored in the checkpoint.
+The layouts are computed in :func:`models.dynamics.training.train` and stored in the checkpoint.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from models.dynamics_data import Episode
+from models.dynamics.dataset import Episode
 from skills.scene import quaternion_to_matrix
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from models.dynamics_data import Episode
-from models.evaluation import rollout
+from models.dynamics.dataset import Episode
+from models.dynamics.evaluation import rollout
 
 PANEL_PX = 220
 COLOURS = [(220, 60, 50), (50, 120, 220), (60, 170, 70), (170, 90, 200), (230, 170, 30)]

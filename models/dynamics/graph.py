@@ -184,7 +184,7 @@ def build_edges_blocked(
 
     Returns:
         The edges, grouped by relation in the order of the module table (the
-        ``OBJECT_GRIPPER`` edges last: :meth:`models.particle_gnn.ParticleGNN.forward`
+        ``OBJECT_GRIPPER`` edges last: :meth:`models.dynamics.particle_gnn.ParticleGNN.forward`
         relies on it to skip them).
     """
     d, s = dynamic_m.shape[1], static_m.shape[1]

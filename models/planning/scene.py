@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from models.particles import SolidPart, sample_particles
+from models.dynamics.particles import SolidPart, sample_particles
 from skills.goals import SkillGoal
 from skills.scene import ObjectState, SceneState, quaternion_to_matrix
 

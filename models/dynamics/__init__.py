@@ -1,0 +1,1 @@
+"""Learned dynamics: particles, the dataset format, graphs, the GNNs and baselines, training and metrics."""

@@ -1,0 +1,159 @@
+"""The planning cost: a candidate's predicted outcome scored against a keyframe goal.
+
+One home for what a plan minimises, imported by the planner (:mod:`models.planning.planner`)
+and by the rollout workers (:mod:`models.planning.rollout_pool`) alike.
+
+Cost of a candidate (m^2): the mean squared distance of each goal-pose object's particles
+to their goal (known correspondence), averaged over those objects; plus
+``INSIDE_WEIGHT`` x the mean squared distance by which the particles of objects that must
+stay in the shelf lie outside its inner volume; plus ``UPRIGHT_WEIGHT_M2`` x (1 - cos tilt)
+for objects with a stay-upright goal; plus ``COLLISION_WEIGHT_M2`` x the fraction of the
+gripper's particles that lie inside an object or fixture box at the primitive's approach
+poses (:attr:`skills.primitive.Primitive.free_motion_poses`). NB: the dynamics model was
+trained on motions the arm really made; a gripper sent down onto the item stops at contact
+in reality, while the model, which places the gripper where it was commanded, predicts the
+item moves regardless. The collision term rules those candidates out geometrically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from models.dynamics.rigid import fit_rigid_transform
+from models.planning.batched_rollout import gripper_layouts_for, rollout_candidates
+from models.planning.scene import GoalParticles, PlanningScene
+from skills.context import SkillContext
+from skills.parameter_spaces import ParameterSpace
+from skills.primitive import Primitive
+from skills.rotations import rotate_vector
+from skills.scene import ShelfGeometry
+
+INSIDE_WEIGHT = 10.0
+COLLISION_WEIGHT_M2 = 0.01  # every approach pose fully inside something costs like 100 mm of error
+COLLISION_MARGIN_M = 0.004  # boxes shrunk by this much: grazing contact is not a collision
+UPRIGHT_WEIGHT_M2 = 0.01  # 1 - cos(10 deg) = 0.015 costs as much as 12 mm of position error
+
+
+@dataclass(frozen=True)
+class PlanningProblem:
+    """Everything one plan needs (see the module docstring)."""
+
+    primitive: Primitive
+    context: SkillContext
+    space: ParameterSpace
+    scene: PlanningScene
+    goal: GoalParticles
+    shelf: ShelfGeometry
+
+
+def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
+    """RMS distance (mm) of the goal-pose objects' particles (M, P, 3) to their goal."""
+    if not bool(goal.has_pose.any()):
+        return 0.0
+    squared = ((particles - goal.particles) ** 2).sum(-1)[goal.has_pose]
+    return float(squared.mean().sqrt()) * 1000.0
+
+
+def _outside_m(particles: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
+    """How far each particle (..., 3) lies outside the shelf's inner volume (m, >= 0)."""
+    c, s = torch.cos(torch.tensor(shelf.yaw_rad)), torch.sin(torch.tensor(shelf.yaw_rad))
+    relative = particles - torch.tensor(shelf.position_in_world_m, dtype=particles.dtype)
+    x = c * relative[..., 0] + s * relative[..., 1]
+    y = -s * relative[..., 0] + c * relative[..., 1]
+    z = relative[..., 2]
+    relu = torch.relu
+    return (
+        relu(-x)
+        + relu(x - shelf.depth_m)
+        + relu(y.abs() - shelf.width_m / 2)
+        + relu(-z)
+        + relu(z - shelf.inner_height_m)
+    )
+
+
+def outcome_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
+    """Costs (B,) of predicted outcomes (B, M, P, 3)."""
+    goal = problem.goal
+    squared = ((predicted - goal.particles) ** 2).sum(-1).mean(-1)  # (B, M)
+    pose = goal.has_pose.to(predicted.dtype)
+    cost = (squared * pose).sum(-1) / pose.sum().clamp_min(1)
+    inside = goal.inside.to(predicted.dtype)
+    outside = (_outside_m(predicted, problem.shelf) ** 2).mean(-1)  # (B, M)
+    cost = cost + INSIDE_WEIGHT * (outside * inside).sum(-1) / inside.sum().clamp_min(1)
+    stay = ~goal.has_pose
+    if bool(stay.any()):
+        local = problem.scene.object_local_particles[stay]  # (S, P, 3)
+        rotation, _ = fit_rigid_transform(local.expand(predicted.shape[0], -1, -1, -1), predicted[:, stay])
+        axes = problem.scene.object_upright_axis[stay]
+        up_z = rotation[:, torch.arange(len(axes)), 2, axes]  # z component of each upright axis
+        cost = cost + UPRIGHT_WEIGHT_M2 * (1 - up_z.abs()).sum(-1)
+    return cost
+
+
+def collision_fraction(problem: PlanningProblem, positions_m, quaternions_wxyz, layouts) -> torch.Tensor:
+    """Mean fraction (B,) of gripper particles inside a box over the approach poses."""
+    count = problem.primitive.free_motion_poses
+    if count == 0:
+        return torch.zeros(positions_m.shape[0])
+    scene = problem.scene
+    # (B, A, G, 3) gripper particles at the approach poses (layout of each pose).
+    particles = positions_m[:, :count, None].float() + rotate_vector(
+        quaternions_wxyz[:, :count, None].float(), layouts[1 : count + 1][None]
+    )
+    offsets = particles[:, :, :, None] - scene.box_centres_m  # (B, A, G, Q, 3)
+    local = torch.einsum("bagqi,qij->bagqj", offsets, scene.box_rotations)  # in each box's frame
+    inside = ((local.abs() < (scene.box_half_sizes_m - COLLISION_MARGIN_M).clamp_min(0)).all(-1)).any(-1)
+    return inside.float().mean((-1, -2))
+
+
+def candidate_costs(
+    model: torch.nn.Module,
+    problem: PlanningProblem,
+    normalised: torch.Tensor,
+    prefix_cache: dict | None = None,
+) -> torch.Tensor:
+    """Costs (B,) of normalised parameter candidates (B, D) (differentiable).
+
+    ``prefix_cache``: one dict per model and problem, kept across a plan's batches (see
+    :func:`models.planning.batched_rollout.rollout_candidates`).
+    """
+    physical = problem.space.to_physical(normalised.to(torch.float64))
+    poses, layouts, predicted = _rolled(model, problem, physical, prefix_cache)
+    collisions = collision_fraction(
+        problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+    )
+    return outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions
+
+
+def predict(
+    model: torch.nn.Module,
+    problem: PlanningProblem,
+    physical: dict[str, float],
+    prefix_cache: dict | None = None,
+) -> torch.Tensor:
+    """The model's predicted outcome (M, P, 3) of one physical parameter vector
+    (``prefix_cache``: as in :func:`candidate_costs`)."""
+    vector = torch.tensor([[physical[name] for name in problem.space.names]], dtype=torch.float64)
+    with torch.no_grad():
+        return _rolled(model, problem, vector, prefix_cache)[2][0]
+
+
+def _rolled(
+    model: torch.nn.Module, problem: PlanningProblem, physical: torch.Tensor, prefix_cache: dict | None
+):
+    """The key poses, gripper layouts and predicted objects (B, M, P, 3) of physical
+    parameter candidates (B, D)."""
+    poses = problem.primitive.key_poses(problem.context, physical)
+    layouts = gripper_layouts_for(model, tuple(spec.label for spec in problem.primitive.specs))
+    predicted = rollout_candidates(
+        model,
+        problem.scene,
+        poses.positions_in_world_m,
+        poses.quaternions_wxyz_in_world,
+        layouts,
+        prefix_cache=prefix_cache,
+        parameter_free_poses=problem.primitive.parameter_free_poses,
+    )
+    return poses, layouts, predicted
