@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from executive.config.loading import ConfigError, LoadedCell, catalog_problems, load_cell, parse_data
@@ -37,13 +36,7 @@ from executive.config.schema import CellConfig
 from skills.parameter_spaces import ParameterSpace
 
 WORKSPACE_MARGIN_M = 0.10  # an object this far below the table top has left the workspace
-GRIPPER_PARTICLES_PER_BOX = 8
-FINGER_BOXES = (
-    "gripper0_right_left_fingertip_collision",
-    "gripper0_right_left_fingerpad_collision",
-    "gripper0_right_right_fingertip_collision",
-    "gripper0_right_right_fingerpad_collision",
-)
+RECORDED_GRIPPER_PARTICLES = 32  # the simulator's recorded finger points (8 in each of 4 finger boxes)
 _MAX_DRAWS = 100
 NEAR_HEURISTIC_SPREAD = 0.15  # std of the offsets from the heuristic, as a fraction of each bound's width
 
@@ -136,40 +129,27 @@ def _worker_init(cell_path: str, skill: str, seed: int, particles_per_object: in
     _WORKER.update(cell=load_cell(cell_path), skill=skill, seed=seed, particles=particles_per_object, sims={})
 
 
-def _gripper_particles_local(model: mujoco.MjModel) -> list[tuple[int, np.ndarray]]:
-    rng = np.random.default_rng(1234)
-    boxes = []
-    for name in FINGER_BOXES:
-        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-        half = model.geom_size[geom]
-        boxes.append((geom, rng.uniform(-half, half, size=(GRIPPER_PARTICLES_PER_BOX, 3))))
-    return boxes
-
-
-def _sim_for(plan: EpisodePlan):
-    from executive.backends.sim.cell import SimCell
+def _session_for(plan: EpisodePlan):
+    """This worker's opened cell for the plan's width and object count, reset to its seed."""
+    from executive.cell.open import open_cell
 
     key = (plan.shelf_width_m, plan.object_count)
-    sims = _WORKER["sims"]
+    sessions = _WORKER["sims"]
     base: LoadedCell = _WORKER["cell"]
-    if key not in sims:
-        for old in sims.values():
+    if key not in sessions:
+        for old in sessions.values():
             old.close()
-        sims.clear()
+        sessions.clear()
         concrete = LoadedCell(config=concrete_config(base.config, *key), catalog=base.catalog, path=base.path)
-        sims[key] = SimCell(concrete, plan.cell_seed)
-        return sims[key]
-    sims[key].reset(plan.cell_seed)
-    return sims[key]
+        sessions[key] = open_cell(concrete, plan.cell_seed)
+        return sessions[key]
+    sessions[key].reset(plan.cell_seed)
+    return sessions[key]
 
 
-def _frame(sim, gripper_boxes, particles_per_object: int) -> dict:
+def _frame(sim, particles_per_object: int) -> dict:
     state = sim.state()
     particle_set = sim.particles(particles_per_object, include_fixtures=False)
-    data = sim.data
-    gripper = np.concatenate(
-        [data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T for g, local in gripper_boxes]
-    )
     return {
         "object_particles": particle_set.positions_in_world_m.reshape(
             len(state.objects), particles_per_object, 3
@@ -177,26 +157,24 @@ def _frame(sim, gripper_boxes, particles_per_object: int) -> dict:
         "object_poses": np.array(
             [[*o.position_in_world_m, *o.quaternion_wxyz_in_world] for o in state.objects]
         ),
-        "gripper_particles": gripper,
+        "gripper_particles": sim.gripper_particles_in_world_m(),
         "gripper_poses": np.array(
             [*state.gripper.position_in_world_m, *state.gripper.quaternion_wxyz_in_world]
         ),
         "fingerpad_distance_m": state.gripper.fingerpad_distance_m,
-        "time_s": float(data.time),
+        "time_s": float(state.time_s),
     }
 
 
 def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | None = None) -> dict:
     """Runs and records one episode in this worker's simulator.
 
-    ``before_skill``: called with the :class:`~executive.backends.sim.cell.SimCell` right
+    ``before_skill``: called with the session's simulator (``CellSession.simulator``) right
     before the recorded skill starts (after transport's preceding push); the noise-floor
     benchmark (``benchmarks/dynamics_noise_floor.py``) changes the objects' masses there.
     """
-    from executive.backends.sim.cell import SimulationError
-    from executive.backends.sim.robot import SimRobot
-    from executive.backends.sim.scene_sampling import SceneError
-    from executive.skill_runner import CellSkills
+    from executive.backends.session import SceneError, SimulationError
+    from executive.cell.skills import CellSkills
     from skills.execution import ExecutionState
 
     skill, particles = _WORKER["skill"], _WORKER["particles"]
@@ -211,9 +189,9 @@ def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | Non
         "parameter_source": "uniform" if plan.heuristic_offsets is None else "near_heuristic",
     }
     try:
-        sim = _sim_for(plan)
-        robot = SimRobot(sim)
-        skills = CellSkills(sim.cell, robot, sim.state)
+        session = _session_for(plan)
+        sim, robot = session.simulator, session.robot  # collection records the simulator's truth
+        skills = CellSkills(session.cell, robot, session.ground_truth)
         if skill == "transport":
             push = skills.execute("push", skills.heuristic("push"), settle=False)  # as the data always was
             if push.state is not ExecutionState.SUCCEEDED or not push.checks["graspable"]:
@@ -231,16 +209,15 @@ def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | Non
             record["parameters"] = list(parameters.values())
         if before_skill is not None:
             before_skill(sim)
-        gripper_boxes = _gripper_particles_local(sim.model)
-        frames, labels = [_frame(sim, gripper_boxes, particles)], ["start"]
+        frames, labels = [_frame(sim, particles)], ["start"]
 
         def on_reached(label: str) -> None:
-            frames.append(_frame(sim, gripper_boxes, particles))
+            frames.append(_frame(sim, particles))
             labels.append(label)
 
         robot.on_key_pose_reached = on_reached
         execution = skills.execution(skill, parameters, settle=False)  # the data ends at the last key pose
-        start_s = float(sim.data.time)
+        start_s = frames[0]["time_s"]
         execution.run_to_end()
         table_top = sim.cell.config.table.top_height_m
         lowest = min(o.position_in_world_m[2] for o in sim.state().objects)
@@ -270,7 +247,7 @@ def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | Non
         execution_state=execution.state.value,
         object_particles=np.array([f["object_particles"] for f in frames]),
         object_poses=np.array([f["object_poses"] for f in frames]),
-        object_local_particles=np.array([sim._particle_cache[(o.spec.name, particles)] for o in specs]),
+        object_local_particles=np.array([sim.local_particles(o.spec.name, particles) for o in specs]),
         object_sizes=np.array([o.spec.size_m for o in specs]),
         object_is_item=np.array([o.spec.role == "item" for o in specs]),
         fixture_particles=sim.particles(particles, include_fixtures=True)
@@ -338,7 +315,7 @@ def collect(
             seed=seed,
             cell=cell.config.cell_id,
             particles_per_object=particles_per_object,
-            gripper_particles=GRIPPER_PARTICLES_PER_BOX * len(FINGER_BOXES),
+            gripper_particles=RECORDED_GRIPPER_PARTICLES,
             near_heuristic_fraction=near_heuristic_fraction,
         )
     except DatasetError as error:

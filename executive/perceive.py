@@ -19,14 +19,11 @@ from typing import Any
 import cv2
 import numpy as np
 
+from executive.backends.session import CellSession
+from executive.cell.open import load_or_build_database, open_cell, reference_database
+from executive.cell.vision import contrast_threshold, object_views, rotation_error_deg
+from executive.config.geometry import cell_geometry
 from executive.config.loading import LoadedCell
-from executive.vision import (
-    camera_model,
-    cell_geometry,
-    contrast_threshold,
-    object_views,
-    rotation_error_deg,
-)
 from perception.annotation import annotate_frame
 from perception.object_database import DatabaseError, ObjectDatabase
 from perception.pipeline import FrameResult, PosePipeline
@@ -47,53 +44,28 @@ class PerceptionReport:
     frames: dict[str, tuple[np.ndarray, FrameResult]]
 
 
-def load_or_build_database(cell: LoadedCell, folder: Path | None) -> tuple[ObjectDatabase, str]:
-    """The object database from ``folder``, completed in memory for objects it lacks.
-
-    Returns:
-        The database and a note ("" when everything came from disk).
-    """
-    from executive.backends.sim.reference_views import build_reference_database
-
-    built = build_reference_database(cell, source="built in memory by executive perceive")
-    if folder is None:
-        return built, "object database built in memory (no --db given)"
-    try:
-        stored = ObjectDatabase.load(folder)
-    except DatabaseError as error:
-        return built, f"{error}; built the references in memory instead"
-    missing = sorted(set(built.entries) - set(stored.entries))
-    if not missing:
-        return stored, ""
-    extra = ObjectDatabase({key: built.entries[key] for key in missing}, built.source)
-    return stored.merged(extra), f"{folder}: lacks {missing}; built those in memory"
-
-
-def perceive_scene(sim, database: ObjectDatabase) -> PerceptionReport:
-    """Renders every camera of a settled :class:`SimCell` and estimates the object poses.
+def perceive_scene(session: CellSession, database: ObjectDatabase) -> PerceptionReport:
+    """Reads every camera of an opened cell and estimates the object poses against its truth.
 
     Args:
-        sim: A ``SimCell`` built with ``render=True``, already reset to its scene.
+        session: A cell opened with ``render=True`` on a backend with ground truth.
         database: Reference images of the scene's objects.
     """
-    from executive.backends.sim.rendered_camera import SimRenderedCamera
-
-    config = sim.cell.config
+    config = session.cell.config
     pipeline = PosePipeline(database, cell_geometry(config))
-    truth = {obj.name: obj for obj in sim.state().objects}
-    specs = {placed.spec.name: placed.spec for placed in sim.scene_sample.objects}
+    truth = {obj.name: obj for obj in session.ground_truth().objects}
     views = object_views(
-        [(name, spec.texture_key, spec.role, spec.size_m, spec.upright_axis) for name, spec in specs.items()]
+        [(e.name, e.texture_key, e.role, e.size_m, e.upright_axis) for e in session.manifest]
     )
     objects, ms_per_frame, frames = [], {}, {}
     for camera_config in config.cameras:
         if camera_config.name not in views:
             continue
-        camera = SimRenderedCamera(sim, camera_config.name)
+        camera = session.cameras[camera_config.name]
         image = camera.capture()
         result = pipeline.perceive(
             camera.name,
-            camera_model(camera_config),
+            camera.model,
             image,
             views[camera.name],
             contrast_threshold=contrast_threshold(camera.name),
@@ -131,7 +103,7 @@ def perceive_scene(sim, database: ObjectDatabase) -> PerceptionReport:
             objects.append(entry)
     report = {
         "cell": config.cell_id,
-        "seed": sim.seed,
+        "seed": session.seed,
         "objects": objects,
         "ms_per_frame": ms_per_frame,
         "resolution_px": {c.name: list(c.resolution_px) for c in config.cameras},
@@ -161,8 +133,6 @@ def command_perceive(
     database_folder: Path | None,
 ) -> int:
     """Runs ``executive perceive``; returns the exit code (0 all found, 1 some not found)."""
-    from executive.backends.sim.cell import SimCell
-
     if cell.config.backend.kind != "sim":
         print(
             f"error: {cell.path}: backend.kind: perceive needs the sim backend (got {cell.config.backend.kind!r})",
@@ -172,8 +142,8 @@ def command_perceive(
     database, note = load_or_build_database(cell, database_folder)
     if note:
         print(f"note: {note}", file=sys.stderr)
-    with SimCell(cell, seed, render=True) as sim:
-        result = perceive_scene(sim, database)
+    with open_cell(cell, seed, render=True) as session:
+        result = perceive_scene(session, database)
     report = result.report
     found = sum(obj["found"] for obj in report["objects"])
     print(f"{report['cell']} seed {report['seed']}: {found}/{len(report['objects'])} objects found")
@@ -194,15 +164,13 @@ def command_perceive(
 
 def command_build_database(cell: LoadedCell, out: Path, command_line: str) -> int:
     """Runs ``executive perception build-db``: renders and writes the references."""
-    from executive.backends.sim.reference_views import build_reference_database
-
     if cell.config.backend.kind != "sim":
         print(
             f"error: {cell.path}: backend.kind: build-db renders with the sim backend (got {cell.config.backend.kind!r})",
             file=sys.stderr,
         )
         return 2
-    built = build_reference_database(cell, source=command_line)
+    built = reference_database(cell, source=command_line)
     try:
         database = ObjectDatabase.load(out).merged(built)
     except DatabaseError:

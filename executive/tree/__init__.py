@@ -2,7 +2,7 @@
 
 Layers, top to bottom (imports only point down):
 
-- :mod:`executive.tree.runner`: ticks a compiled tree on the simulated cell, logs, records
+- :mod:`executive.cell.run`: ticks a compiled tree on the simulated cell, logs, records
   video, handles preemption and builds the run report.
 - :mod:`executive.tree.compiler`: the pure YAML-to-tree compiler.
 - :mod:`executive.tree.skill_leaves` and :mod:`executive.tree.cell_leaves`: the behaviours.

@@ -15,6 +15,10 @@ The compiled tree (``executive tree CELL.yaml`` prints it)::
                 <skill> failed            StepFailed: everything else failed
             verify cell                   VerifyCell
 
+With ``recovery="none"`` (the paper's protocol, ``bench control``) each step is one attempt
+(perceive, plan, execute, verify) with no retry and no fallback; its verification is
+recorded but does not stop the chain, which ends at the first skill whose execution fails.
+
 Leaves get their services at ``BehaviourTree.setup(services=...)``, never here.
 """
 
@@ -39,6 +43,7 @@ from executive.tree.records import PlanBudget, SkillRequest
 from executive.tree.skill_leaves import ExecuteSkill, PerceiveScene, PlanSkill, VerifySkill
 
 Mode = Literal["planned", "heuristic"]
+Recovery = Literal["cell", "none"]  # the cell file's retries and fallbacks, or none at all
 REPLAN_BUDGET_FACTOR = 4  # ``replan``: this many times the samples and the time limit
 MAX_PLAN_TIME_LIMIT_S = 600.0  # the schema's cap on a plan's time limit
 
@@ -76,14 +81,22 @@ VERIFY_THRESHOLDS = {
 }
 
 
-def _attempt_leaves(owner: str, request: SkillRequest, max_tilt_deg: float, prefix: str) -> list:
+def _attempt_leaves(
+    owner: str, request: SkillRequest, max_tilt_deg: float, prefix: str, *, gate: bool = True
+) -> list:
     skill = request.skill
     threshold = VERIFY_THRESHOLDS[skill].format(tilt=max_tilt_deg)
     return [
         PerceiveScene(f"{prefix}perceive", owner),
         PlanSkill(f"{prefix}plan {skill} [{request.source}]", owner, request),
         ExecuteSkill(f"{prefix}execute {skill} (<= {request.max_duration_s:g} s)", owner, request),
-        VerifySkill(f"{prefix}verify {skill} ({threshold})", owner, skill, max_tilt_deg),
+        VerifySkill(
+            f"{prefix}verify {skill} ({threshold}{'' if gate else '; recorded only'})",
+            owner,
+            skill,
+            max_tilt_deg,
+            gate=gate,
+        ),
     ]
 
 
@@ -138,8 +151,11 @@ def _fallback(
     return py_trees.composites.Sequence(f"{name}: {label}", memory=True, children=children)
 
 
-def compile_step(config: CellConfig, step: SkillStep, mode: Mode = "planned") -> py_trees.behaviour.Behaviour:
-    """The subtree of one skill step: its retried attempt, its fallbacks in order, failure."""
+def compile_step(
+    config: CellConfig, step: SkillStep, mode: Mode = "planned", recovery: Recovery = "cell"
+) -> py_trees.behaviour.Behaviour:
+    """The subtree of one skill step: its retried attempt, its fallbacks in order, failure
+    (``recovery="none"``: the one attempt alone, its verification recorded only)."""
     owner = step.skill
     source = "heuristic" if mode == "heuristic" else "planner"
     default = _request(step, source, _budget(config.planner))
@@ -148,9 +164,13 @@ def compile_step(config: CellConfig, step: SkillStep, mode: Mode = "planned") ->
         memory=True,
         children=[
             BeginAttempt(f"{owner} begin", owner),
-            *_attempt_leaves(owner, default, config.success.max_tilt_deg, f"{owner}: "),
+            *_attempt_leaves(
+                owner, default, config.success.max_tilt_deg, f"{owner}: ", gate=recovery == "cell"
+            ),
         ],
     )
+    if recovery == "none":
+        return attempt
     first: py_trees.behaviour.Behaviour = attempt
     if step.retry > 0:
         first = py_trees.decorators.Retry(
@@ -165,13 +185,17 @@ def compile_step(config: CellConfig, step: SkillStep, mode: Mode = "planned") ->
     return py_trees.composites.Selector(owner, memory=True, children=children)
 
 
-def compile_tree(config: CellConfig, *, mode: Mode = "planned") -> py_trees.behaviour.Behaviour:
+def compile_tree(
+    config: CellConfig, *, mode: Mode = "planned", recovery: Recovery = "cell"
+) -> py_trees.behaviour.Behaviour:
     """Compiles a validated cell into the root of its behavior tree (pure: no I/O).
 
     Args:
         config: The validated cell.
         mode: ``planned`` (the optimiser chooses parameters) or ``heuristic`` (the
             heuristic baseline does, also for ``replan``).
+        recovery: ``cell`` (the cell file's retries and fallbacks) or ``none`` (the paper's
+            protocol: one attempt per skill, see the module docstring).
 
     Returns:
         The root; tick it through ``py_trees.trees.BehaviourTree(root)`` after
@@ -180,7 +204,10 @@ def compile_tree(config: CellConfig, *, mode: Mode = "planned") -> py_trees.beha
     skills = py_trees.composites.Sequence(
         "skills",
         memory=True,
-        children=[*(compile_step(config, step, mode) for step in config.skills), VerifyCell("verify cell")],
+        children=[
+            *(compile_step(config, step, mode, recovery) for step in config.skills),
+            VerifyCell("verify cell"),
+        ],
     )
     return py_trees.composites.Sequence(
         f"stow {config.cell_id}",

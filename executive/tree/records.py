@@ -148,7 +148,7 @@ class Verification:
     Attributes:
         skill: The skill verified.
         passed: Whether it did what it was for.
-        checks: The measurements (see :meth:`executive.skill_runner.CellSkills.checks`).
+        checks: The measurements (see :meth:`executive.cell.skills.CellSkills.checks`).
         summary_text: One line for people, naming the threshold.
         achieved_error_mm: RMS distance of the planned-for objects to their goal after the
             skill, mm; None for heuristic parameters.

@@ -317,9 +317,12 @@ class VerifySkill(CellLeaf):
         step: The configured step it belongs to.
         skill: The skill to verify.
         max_tilt_deg: The cell's ``success.max_tilt_deg``.
+        gate: A failed check fails the leaf (the cell's recovery takes over). False (the
+            paper's protocol): the failure is recorded (the step counts as failed) and the
+            chain goes on.
     """
 
-    def __init__(self, name: str, step: str, skill: str, max_tilt_deg: float):
+    def __init__(self, name: str, step: str, skill: str, max_tilt_deg: float, *, gate: bool = True):
         super().__init__(
             name,
             step,
@@ -328,6 +331,7 @@ class VerifySkill(CellLeaf):
         )
         self.skill = skill
         self.max_tilt_deg = max_tilt_deg
+        self.gate = gate
 
     def update(self) -> Status:
         """Called once per attempt after a successful execution; measures (fast)."""
@@ -355,7 +359,11 @@ class VerifySkill(CellLeaf):
         if not passed:
             self.update_record(reason=f"{self.skill} verification failed: {text}")
             self.note_history(f"{self.name}: {verification.summary()}")
-            return Status.FAILURE
+            if self.gate:
+                return Status.FAILURE
+            if self.skill == self.step:
+                self.update_record(status="failed")
+            return Status.SUCCESS
         if self.skill == self.step:
             self.update_record(status="succeeded", reason=None)
             self.note_history(f"{self.name}: {verification.summary()}")

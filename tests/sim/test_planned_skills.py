@@ -16,11 +16,11 @@ import torch
 
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
-from executive.bench_control import demonstration_for
+from executive.cell.control_benchmark import demonstration_for
 from executive.config.loading import load_cell
-from executive.run_setup import load_planner_parts
-from executive.skill_planning import SkillPlanner
-from executive.skill_runner import CellSkills
+from executive.cell.planning import load_planner_parts
+from executive.cell.planning import SkillPlanner
+from executive.cell.skills import CellSkills
 from executive.success_check import check_success
 
 SEEDS = list(range(100, 110))  # not the demonstration's seed 0
@@ -103,7 +103,7 @@ def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
     meet vetoes the plan (the prior is kept), one it always meets changes nothing."""
     import dataclasses
 
-    from executive.skill_planning import default_checkpoint
+    from executive.cell.planning import default_checkpoint
     from models.dynamics.training import load_model
     from models.planning.costs import candidate_costs
     from models.planning.optimisers import Budget

@@ -13,10 +13,10 @@ import torch
 
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
-from executive.bench_control import demonstration_for
+from executive.cell.control_benchmark import demonstration_for
 from executive.config.loading import load_cell
-from executive.skill_planning import SkillPlanner, default_checkpoint
-from executive.skill_runner import CellSkills
+from executive.cell.planning import SkillPlanner, default_checkpoint
+from executive.cell.skills import CellSkills
 from models.dynamics.training import load_planning_model
 from models.planning.costs import candidate_costs
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from executive.bench_control import TrialResult, markdown, summarise
+from executive.cell.control_benchmark import TrialResult, markdown, summarise
 from models.planning.planner import Plan
 
 

@@ -905,7 +905,7 @@ def test_zenoh_port_above_65535_is_rejected(cell_dir: Path, base_data: dict[str,
 
 
 def test_model_compile_compiles_each_planning_model(cell_dir: Path, base_data: dict[str, Any]) -> None:
-    from executive.run_setup import load_planner_parts
+    from executive.cell.planning import load_planner_parts
 
     path = write_cell(cell_dir, mutated(base_data, (("model", "compile"), True)))
     _, models, _ = load_planner_parts(load_cell(path))
@@ -919,7 +919,7 @@ def test_model_compile_compiles_each_planning_model(cell_dir: Path, base_data: d
 def test_model_second_opinion_loads_that_kind_for_each_skill(
     cell_dir: Path, base_data: dict[str, Any]
 ) -> None:
-    from executive.run_setup import load_planner_parts
+    from executive.cell.planning import load_planner_parts
 
     path = write_cell(cell_dir, mutated(base_data, (("model", "second_opinion"), "ours_p16")))
     _, models, second = load_planner_parts(load_cell(path))

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from executive.config.loading import load_cell
-from executive.skill_runner import PRIMITIVES
+from executive.cell.skills import PRIMITIVES
 from skills.context import SkillContext
 from skills.parameter_spaces import ParameterError, ParameterSpace
 from skills.rotations import quaternion_about_axis, quaternion_multiply, rotate_vector

@@ -33,7 +33,7 @@ def test_a_malformed_file_is_refused_with_its_name(tmp_path, text):
 
 
 def test_the_shipped_checkpoints_have_their_test_errors():
-    from executive.skill_planning import CHECKPOINT_DIR
+    from executive.cell.planning import CHECKPOINT_DIR
 
     errors = read_test_errors(CHECKPOINT_DIR / "test_errors.json")
     for skill in ("sweep", "push", "transport"):
@@ -57,7 +57,7 @@ def test_a_checkpoint_changed_since_its_error_was_recorded_is_refused(tmp_path):
 
 
 def test_the_shipped_test_errors_belong_to_the_shipped_checkpoints():
-    from executive.skill_planning import CHECKPOINT_DIR
+    from executive.cell.planning import CHECKPOINT_DIR
     from models.dynamics.test_errors import test_error_of
 
     payload = json.loads((CHECKPOINT_DIR / "test_errors.json").read_text())

@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from executive.backends.session import SimulationError
 from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample, sample_scene
 from executive.backends.sim.stowing_env import SHELF_BODY_NAME, CellLayout, StowingCellEnv
 from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
@@ -31,10 +32,13 @@ SETTLE_MAX_TURN_RAD = 0.003  # ...or turned further than this (a resting cylinde
 # chatters by a fraction of a degree forever with single-point contacts; a window of
 # displacement accepts that, a velocity threshold never does)
 PENETRATION_TOLERANCE_M = 0.001  # deeper contacts at start count as interpenetration
-
-
-class SimulationError(Exception):
-    """The simulated cell cannot go on (e.g. objects interpenetrate at start)."""
+GRIPPER_PARTICLES_PER_BOX = 8  # recorded gripper particles per finger box (data collection)
+FINGER_BOXES = (
+    "gripper0_right_left_fingertip_collision",
+    "gripper0_right_left_fingerpad_collision",
+    "gripper0_right_right_fingertip_collision",
+    "gripper0_right_right_fingerpad_collision",
+)
 
 
 @dataclass(frozen=True)
@@ -400,6 +404,25 @@ class SimCell:
             object_names=tuple(obj.name for obj in objects),
             dynamic=np.array([obj.dynamic for obj in objects]),
         )
+
+    def local_particles(self, name: str, count_per_object: int) -> np.ndarray:
+        """The object-frame particles (count, 3) of object ``name`` as :meth:`particles` drew them."""
+        return self._particle_cache[(name, count_per_object)]
+
+    def gripper_particles_in_world_m(self) -> np.ndarray:
+        """The recorded gripper particles (32, 3): 8 fixed points inside each finger box.
+
+        NB: drawn once from a fixed seed in each box's frame, so every episode records the
+        same points of the fingers.
+        """
+        rng = np.random.default_rng(1234)
+        particles = []
+        for name in FINGER_BOXES:
+            geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+            half = self.model.geom_size[geom]
+            local = rng.uniform(-half, half, size=(GRIPPER_PARTICLES_PER_BOX, 3))
+            particles.append(self.data.geom_xpos[geom] + local @ self.data.geom_xmat[geom].reshape(3, 3).T)
+        return np.concatenate(particles)
 
     def render(self, camera_name: str) -> np.ndarray:
         """RGB image (H, W, 3) uint8, top row first, from the named cell camera."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from executive.backends.sim.cell import SimCell
-from executive.vision import camera_model
+from executive.config.geometry import camera_model
 from perception.camera_model import PinholeCamera
 
 

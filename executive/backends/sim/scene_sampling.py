@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from executive.backends.session import SceneError
 from executive.backends.sim.textures import texture_key
 from executive.config.catalog import CatalogObject
 from executive.config.loading import LoadedCell
@@ -29,10 +30,6 @@ from skills.scene import ObjectRole, matrix_to_quaternion, rotation_about
 _MAX_TILT_DRAWS = 200
 _DROP_CLEARANCE_M = 0.001  # objects start this far above their support and drop onto it
 _STREAM_SIZES, _STREAM_LEAN, _STREAM_ITEM = 0, 1, 2
-
-
-class SceneError(Exception):
-    """The cell's ranges admit no valid initial scene for this seed."""
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,14 @@ demonstration's keyframe onto the current scene (:func:`skills.goals.goals_for`)
 :meth:`SkillPlanner.plan` runs the cell's configured optimiser and budget. With second-opinion
 models (the cell's ``model.second_opinion``), a planned candidate replaces the heuristic only
 if both models predict it is better by more than their own test errors
-(:meth:`SkillPlanner.second_opinion`).
+(:meth:`SkillPlanner.second_opinion`). :meth:`SkillPlanner.plan` is the one place a plan call
+is assembled (the tree's services and ``bench control`` both go through it).
+
+:func:`load_planner_parts` loads the demonstration and the per-skill dynamics models of a
+planned run (the shipped checkpoints of ``model.kind``, or ``model.checkpoints``; compiled
+with ``model.compile``), :func:`start_pool` starts the worker processes of
+``planner.workers``, and :func:`fill_goal_errors` writes each object's distance to the last
+planned step's goal into a run report.
 """
 
 from __future__ import annotations
@@ -14,11 +21,13 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 
+from executive.backends.session import UnsupportedCellError
+from executive.cell.skills import PRIMITIVES, CellSkills
 from executive.config.loading import CHECKPOINT_DIR, LoadedCell
-from executive.skill_runner import PRIMITIVES, CellSkills
 from models.dynamics.training import load_model
 from models.planning.costs import PlanningProblem, goal_error_mm
 from models.planning.optimisers import Budget, Prior
@@ -131,9 +140,14 @@ class SkillPlanner:
         )
         return ProblemParts(problem, goal, particles_goal)
 
-    def budget(self, skill: str, scale: float = 1.0) -> tuple[str, Budget]:
-        """The cell's optimiser and budget for ``skill`` (``scale`` multiplies the samples)."""
-        config = self.cell.config.planner
+    def budget(self, skill: str, scale: float = 1.0, settings=None) -> tuple[str, Budget]:
+        """The optimiser and budget of a plan of ``skill``.
+
+        ``settings``: anything with the planner section's ``optimizer``, ``samples``,
+        ``iterations`` and ``time_limit_s`` (default: the cell's ``planner``; the tree passes
+        its request's budget); ``scale`` multiplies the samples.
+        """
+        config = settings or self.cell.config.planner
         return config.optimizer, Budget(
             samples=max(1, int(config.samples * scale)),
             iterations=config.iterations,
@@ -179,19 +193,39 @@ class SkillPlanner:
         return SecondOpinion(model=model, problem=problem, margin=trust_margin_m2(model, config.trust_margin))
 
     def plan(
-        self, skill: str, scene: SceneState, *, scale: float = 1.0, seed: int = 0, prior: str | None = None
+        self,
+        skill: str,
+        scene: SceneState,
+        *,
+        scale: float = 1.0,
+        seed: int = 0,
+        settings=None,
+        space: ParameterSpace | None = None,
     ) -> tuple[Plan, ProblemParts]:
-        """Plans ``skill`` from ``scene`` with the cell's budget (times ``scale``) and prior."""
+        """Plans ``skill`` from ``scene``: the one place a plan call is assembled.
+
+        Args:
+            skill: The skill.
+            scene: The perceived scene.
+            scale: Multiplies the budget's samples.
+            seed: The search's seed.
+            settings: The budget and prior settings, anything with the planner section's
+                fields (default: the cell's ``planner``; the tree passes its request's).
+            space: The parameter space (default: the cell's bounds of ``skill``; a fallback's
+                bound overrides give another).
+        """
         parts = self.problem(skill, scene)
-        optimiser, budget = self.budget(skill, scale)
+        if space is not None:
+            parts = dataclasses.replace(parts, problem=dataclasses.replace(parts.problem, space=space))
+        optimiser, budget = self.budget(skill, scale, settings)
         result = plan(
             self.models[skill],
             parts.problem,
             optimiser=optimiser,
             budget=budget,
             seed=seed,
-            prior=self.prior(parts, prior),
-            second_opinion=self.second_opinion(parts, scene),
+            prior=self.prior(parts, settings=settings),
+            second_opinion=self.second_opinion(parts, scene, settings=settings),
             pool=self.pool,
         )
         return result, parts
@@ -204,3 +238,80 @@ class SkillPlanner:
     def achieved_error_mm(self, parts: ProblemParts, scene_after: SceneState) -> float:
         """RMS distance (mm) of the goal-pose objects to their goal in the scene after the skill."""
         return goal_error_mm(self.particles_of(scene_after, parts), parts.particles_goal)
+
+
+def load_planner_parts(cell: LoadedCell, kind: str | None = None):
+    """The demonstration and the per-skill dynamics models a planned run needs.
+
+    Returns:
+        (demonstration, models, second_opinions): the models by skill, and by skill the
+        second-opinion models of the cell's ``model.second_opinion`` (empty without one, or
+        when ``kind`` is not the cell's own model kind: the committee belongs to that model).
+
+    Raises:
+        UnsupportedCellError: No demonstration is configured, or a checkpoint is missing.
+    """
+    from executive.config.demonstrations import DemonstrationError, load_demonstration
+
+    config = cell.config
+    if config.demonstration is None:
+        raise UnsupportedCellError(
+            "demonstration: a planned run needs a demonstration file (or use --heuristic)"
+        )
+    try:
+        demonstration = load_demonstration(cell.resolve(config.demonstration))
+    except DemonstrationError as error:
+        raise UnsupportedCellError(str(error).splitlines()[0]) from None
+    kind = kind or config.model.kind
+    own_kind = kind == config.model.kind
+    models, second_opinions = {}, {}
+    for step in config.skills:
+        path = (
+            cell.resolve(config.model.checkpoints[step.skill])
+            if step.skill in config.model.checkpoints and own_kind
+            else default_checkpoint(step.skill, kind)
+        )
+        models[step.skill] = _load(path, config.model.compile)
+        if config.model.second_opinion is not None and own_kind:
+            path = default_checkpoint(step.skill, config.model.second_opinion)
+            second_opinions[step.skill] = _load(path, compile_propagation=False)  # 2 candidates a plan
+    return demonstration, models, second_opinions
+
+
+def start_pool(cell: LoadedCell, workers: int | None = None):
+    """A :class:`models.planning.rollout_pool.RolloutPool` of ``workers`` processes (default: the
+    cell's ``planner.workers``), or None for 0. The caller closes it."""
+    from models.planning.rollout_pool import RolloutPool
+
+    workers = cell.config.planner.workers if workers is None else workers
+    return RolloutPool(workers) if workers > 0 else None
+
+
+def _load(path, compile_propagation: bool):
+    from models.dynamics.training import TrainingError, load_planning_model
+
+    try:
+        return load_planning_model(path, compile_propagation=compile_propagation)
+    except TrainingError as error:
+        raise UnsupportedCellError(f"model: {error}") from None
+
+
+def fill_goal_errors(report: dict[str, Any], planner, parts, scene) -> None:
+    """Per object, the RMS distance (mm) of its particles to the last planned step's goal."""
+    from models.planning.costs import goal_error_mm
+    from models.planning.scene import GoalParticles
+
+    goal = parts.particles_goal
+    particles = planner.particles_of(scene, parts)
+    for index, name in enumerate(parts.problem.scene.names):
+        if not bool(goal.has_pose[index]):
+            continue
+        single = GoalParticles(
+            goal.particles[index : index + 1],
+            goal.has_pose[index : index + 1],
+            goal.inside[index : index + 1],
+        )
+        error = goal_error_mm(particles[index : index + 1], single)
+        for entry in report["objects"]:
+            if entry["name"] == name:
+                entry["goal_error_mm"] = round(error, 2)

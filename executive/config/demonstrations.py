@@ -1,4 +1,4 @@
-"""Demonstration files: the documented on-disk format, its validating loader, and recording.
+"""Demonstration files: the documented on-disk format, its validating loader and its writer.
 
 A demonstration is a YAML file under ``cell_configs/demos/``::
 
@@ -37,7 +37,7 @@ from skills.goals import Demonstration, Keyframe, KeyframeObject
 from skills.parameter_spaces import SKILL_NAMES
 
 FORMAT = "stowing-demonstration/1"
-DEMOS_DIR = Path(__file__).resolve().parents[1] / "cell_configs" / "demos"
+DEMOS_DIR = Path(__file__).resolve().parents[2] / "cell_configs" / "demos"
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Vector3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
@@ -227,75 +227,3 @@ def write_demonstration(path: str | Path, demonstration: Demonstration, *, cell:
     temporary = path.with_suffix(path.suffix + ".tmp")
     temporary.write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
     temporary.replace(path)
-
-
-class RecordingError(Exception):
-    """The demonstration could not be recorded (a skill failed, the stow did not succeed)."""
-
-
-def record_demonstration(
-    cell, seed: int, parameters: dict[str, dict[str, float]], *, progress=print
-) -> Demonstration:
-    """Executes the skills with the given parameters in the simulator and keeps the keyframes.
-
-    Args:
-        cell: A loaded, supported cell (:class:`executive.config.loading.LoadedCell`).
-        seed: Scene seed.
-        parameters: Per skill (in execution order), validated physical parameters.
-        progress: Called with one line per executed skill.
-
-    Raises:
-        RecordingError: A skill did not succeed or the final success check failed; only a
-            successful stow becomes a demonstration. With a sweep that is the cell's success
-            check; without one (the 2-skill set leaves the shelf objects leaning) it is the
-            item's part of it: inside the shelf and upright.
-    """
-    from executive.backends.sim.cell import SimCell
-    from executive.backends.sim.robot import SimRobot
-    from executive.skill_runner import CellSkills
-    from executive.success_check import check_success
-    from skills.execution import ExecutionState
-    from skills.goals import keyframe_from_scene, lean_sign_of
-
-    sim = SimCell(cell, seed)
-    try:
-        skills = CellSkills(cell, SimRobot(sim), sim.state)
-        start_scene = sim.state()
-        start = keyframe_from_scene(start_scene, "start")
-        keyframes = []
-        for skill, values in parameters.items():
-            outcome = skills.execute(skill, values)
-            progress(f"{skill}: {outcome.state.value} {outcome.checks}")
-            if outcome.state is not ExecutionState.SUCCEEDED:
-                raise RecordingError(f"{skill} did not succeed ({outcome.reason}); nothing was written")
-            keyframes.append(keyframe_from_scene(sim.state(), skill))
-        final = sim.state()
-        verdict = check_success(
-            final,
-            max_tilt_deg=cell.config.success.max_tilt_deg,
-            in_shelf_margin_m=cell.config.success.in_shelf_margin_m,
-        )
-        judged = [v for v in verdict.objects if "sweep" in parameters or final.object(v.name).role == "item"]
-        if not all(v.success for v in judged):
-            failing = ", ".join(
-                f"{v.name} (protrusion {v.protrusion_m * 1000:.0f} mm, tilt {v.tilt_deg:.1f} deg)"
-                for v in judged
-                if not v.success
-            )
-            raise RecordingError(
-                f"the stow did not pass the cell's success check: {failing}; nothing was written"
-            )
-    finally:
-        sim.close()
-    return Demonstration(
-        cell_id=cell.config.cell_id,
-        seed=seed,
-        shelf_width_m=float(start_scene.shelf.width_m),
-        lean_sign=lean_sign_of(start_scene),
-        skills=tuple(parameters),
-        parameters={
-            skill: {k: round(float(v), 6) for k, v in values.items()} for skill, values in parameters.items()
-        },
-        start=start,
-        keyframes=tuple(keyframes),
-    )

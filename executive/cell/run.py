@@ -1,8 +1,10 @@
-"""Running a cell through its compiled behavior tree on the simulated cell.
+"""Running a cell through its compiled behavior tree: the one chain runner.
 
-Per seed: reset the simulator, bind the services (robot, ground-truth perception, the
-planner for planned runs), compile the tree, ``setup(services=...)``, then tick until the
-root ends. Planning ticks sleep briefly (the planner works in its thread); execution ticks
+``executive run``, ``bench control`` (Tables 2 and 3), ``skill --after`` and the benchmark
+scripts all run a chain of skills here. The cell is opened once
+(:func:`executive.cell.open.open_cell`); per seed: reset the scene, bind the services (robot,
+the configured scene source, the planner for planned runs), compile the tree,
+``setup(services=...)``, then tick until the root ends. Planning ticks sleep briefly (the planner works in its thread); execution ticks
 advance the simulator one control step each. A stop request (Ctrl-C, or any caller setting
 ``stop_event``) halts the tree between ticks: the running leaf is preempted (an execution
 cancels its robot goal, a plan is abandoned), the robot is stopped, and the report says
@@ -22,15 +24,18 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
+from executive.backends.session import CellSession
+from executive.cell.open import check_supported, open_cell
+from executive.cell.planning import fill_goal_errors, load_planner_parts, start_pool
+from executive.cell.report import build_report, not_run_step
+from executive.cell.services import CellServices
 from executive.config.loading import LoadedCell
-from executive.run_report import build_report, not_run_step
-from executive.run_setup import check_supported, fill_goal_errors, load_planner_parts, start_pool
 from executive.success_check import check_success
 from executive.tree import keys
-from executive.tree.compiler import Mode, compile_tree
+from executive.tree.compiler import Mode, Recovery, compile_tree
 from executive.tree.records import StepRecord
 from executive.tree.run_log import RunLog, TickWatcher, format_record
-from executive.tree.services import CellServices, TreeServices
+from executive.tree.services import TreeServices
 from executive.tree.skill_leaves import PlanSkill
 
 PLAN_POLL_PERIOD_S = 0.05  # while only a planner thread works, tick at this period
@@ -47,18 +52,28 @@ class RunOptions:
         video_path: Write an MP4 of the side camera here.
         budget_scale: Multiplies every plan's samples.
         stop_event: Set it (from a signal handler or another thread) to preempt the run.
-        wrap_services: Test hook: wraps the services the leaves get (e.g. to inject a
-            deliberately bad parameter set).
+        recovery: ``cell`` (the cell file's retries and fallbacks) or ``none`` (the paper's
+            protocol, :func:`executive.tree.compiler.compile_tree`).
+        pool: A rollout pool owned by the caller (kept open); None starts the cell's own.
+        wrap_services: Wraps the services the leaves get (tests inject deliberately bad
+            parameters; ``bench control``'s oracle re-scores plans in the simulator).
+        on_start: Called with the session and seed after each reset, before the services are
+            bound and the tree runs.
+        on_end: Called with the session and the report after each run, before the next reset.
         on_line: Called with each line of tick output.
         on_report: Called with each run's report.
     """
 
     heuristic: bool = False
+    recovery: Recovery = "cell"
+    pool: Any = None
     log_path: Path | None = None
     video_path: Path | None = None
     budget_scale: float = 1.0
     stop_event: threading.Event = field(default_factory=threading.Event)
     wrap_services: Callable[[CellServices], TreeServices] | None = None
+    on_start: Callable[[CellSession, int], None] = lambda session, seed: None
+    on_end: Callable[[CellSession, dict[str, Any]], None] = lambda session, report: None
     on_line: Callable[[str], None] = lambda line: None
     on_report: Callable[[dict[str, Any]], None] = lambda report: None
 
@@ -95,7 +110,7 @@ def step_entry(record: StepRecord | None, skill: str, *, interrupted: bool) -> d
 def run_tree_trials(
     cell: LoadedCell, seeds: list[int], options: RunOptions | None = None
 ) -> list[dict[str, Any]]:
-    """Runs ``cell`` once per seed through its behavior tree (one simulator, reset per seed).
+    """Runs ``cell`` once per seed through its behavior tree (one opened cell, reset per seed).
 
     Args:
         cell: A validated, supported cell.
@@ -106,89 +121,106 @@ def run_tree_trials(
         One run report per seed that ran (an interrupted run is the last).
 
     Raises:
-        executive.run_setup.UnsupportedCellError: The cell needs what this build lacks.
+        executive.cell.open.UnsupportedCellError: The cell needs what this build lacks.
     """
-    from executive.backends.sim.cell import SimCell  # robosuite import is slow: only when running
-    from executive.backends.sim.robot import SimRobot
-
     options = options or RunOptions()
     check_supported(cell)
     planned = None if options.heuristic else load_planner_parts(cell)
-    pool = start_pool(cell) if planned is not None else None  # starts while the simulator loads
+    own_pool = options.pool is None and planned is not None
+    pool = start_pool(cell) if own_pool else options.pool  # starts while the simulator loads
     log = RunLog(options.log_path) if options.log_path else None
     video = None
     reports: list[dict[str, Any]] = []
-    sim: SimCell | None = None
-    database = None
+    session: CellSession | None = None
     try:
         for seed in seeds:
             if options.stop_event.is_set():
                 break
-            if sim is None:
-                sim = SimCell(
-                    cell,
-                    seed,
-                    render=options.video_path is not None or cell.config.perception.source == "vision",
-                )
+            if session is None:
+                session = open_cell(cell, seed, render=options.video_path is not None)
             else:
-                sim.reset(seed)
+                session.reset(seed)
             if options.video_path is not None and video is None:
-                video = _open_video(cell, options.video_path)
-            robot = SimRobot(sim)
-            perceive = sim.state
-            if cell.config.perception.source == "vision":
-                from executive.perceive import load_or_build_database
-                from executive.vision import VisionPerceiver
-
-                if database is None:  # references depend on the catalog and slots, not the seed
-                    database = load_or_build_database(cell, None)[0]
-                perceive = VisionPerceiver(sim, database)
-            planner = None
-            if planned is not None:
-                from executive.skill_planning import SkillPlanner
-                from executive.skill_runner import CellSkills
-
-                planner = SkillPlanner(cell, CellSkills(cell, robot, perceive), *planned, pool=pool)
-            services: TreeServices = CellServices(
-                cell,
-                robot,
-                perceive,
-                monitor=sim.state,
-                planner=planner,
-                seed=seed,
-                budget_scale=options.budget_scale,
-            )
-            if options.wrap_services is not None:
-                services = options.wrap_services(services)
-            report = _run_one(cell, sim, services, planner, seed, options, log, video)
+                video = _open_video(cell, options.video_path, session)
+            report = run_on_session(cell, session, seed, options, planned=planned, pool=pool, log=log, video=video)
             reports.append(report)
-            options.on_report(report)
             if report["interrupted"] is not None:
                 break
     finally:
-        if pool is not None:
+        if own_pool and pool is not None:
             pool.close()
         if log is not None:
             log.close()
         if video is not None:
             video[0].close()
-        if sim is not None:
-            sim.close()
+        if session is not None:
+            session.close()
     return reports
 
 
-def _open_video(cell: LoadedCell, path: Path):
+def run_on_session(
+    cell: LoadedCell,
+    session: CellSession,
+    seed: int,
+    options: RunOptions,
+    *,
+    planned=None,
+    pool=None,
+    log: RunLog | None = None,
+    video=None,
+) -> dict[str, Any]:
+    """Runs ``cell``'s tree once on an open session whose scene is ``seed``'s (the session stays
+    open: ``skill --after`` goes on from the scene the tree left).
+
+    Args:
+        cell: The cell whose skills the tree compiles (a copy with fewer steps runs a prefix).
+        session: The opened cell, reset to ``seed``.
+        seed: The scene seed (plans derive their seeds from it).
+        options: See :class:`RunOptions`.
+        planned: :func:`~executive.cell.planning.load_planner_parts` of a planned run.
+        pool: The rollout pool of a planned run (owned by the caller).
+        log: The run log to append to.
+        video: ``(writer, camera)`` of ``--video``.
+
+    Returns:
+        The run report.
+    """
+    options.on_start(session, seed)
+    planner = None
+    if planned is not None:
+        from executive.cell.planning import SkillPlanner
+        from executive.cell.skills import CellSkills
+
+        planner = SkillPlanner(cell, CellSkills(cell, session.robot, session.perceive), *planned, pool=pool)
+    services: TreeServices = CellServices(
+        cell,
+        session.robot,
+        session.perceive,
+        monitor=session.monitor_scene,
+        planner=planner,
+        seed=seed,
+        budget_scale=options.budget_scale,
+    )
+    if options.wrap_services is not None:
+        services = options.wrap_services(services)
+    report = _run_one(cell, session, services, planner, seed, options, log, video)
+    options.on_end(session, report)
+    options.on_report(report)
+    return report
+
+
+def _open_video(cell: LoadedCell, path: Path, session: CellSession):
     from executive.tree.video import CameraVideo
 
     camera = next((c for c in cell.config.cameras if c.name == VIDEO_CAMERA), cell.config.cameras[0])
-    return CameraVideo(path, *camera.resolution_px), camera.name
+    return CameraVideo(path, *camera.resolution_px), session.cameras[camera.name]
 
 
-def _run_one(cell, sim, services, planner, seed, options: RunOptions, log, video) -> dict[str, Any]:
+def _run_one(cell, session, services, planner, seed, options: RunOptions, log, video) -> dict[str, Any]:
     config = cell.config
     started = time.perf_counter()
     keys.clear()
-    root = compile_tree(config, mode=compiled_mode(options))
+    root = compile_tree(config, mode=compiled_mode(options), recovery=options.recovery)
     tree = py_trees.trees.BehaviourTree(root)
     watcher = TickWatcher(root)
     tree.visitors.append(watcher)
@@ -219,15 +251,17 @@ def _run_one(cell, sim, services, planner, seed, options: RunOptions, log, video
         tree.tick()
         changes, written = watcher.changes()
         _publish(log, emit, tick, started, services, changes, written)
-        if video is not None and sim.data.time >= next_frame_s:
-            writer, camera = video
-            writer.add(sim.render(camera))
-            next_frame_s = sim.data.time + 1.0 / writer.fps
+        if video is not None:
+            robot_time_s = services.robot_state().time_s
+            if robot_time_s >= next_frame_s:
+                writer, camera = video
+                writer.add(camera.capture())
+                next_frame_s = robot_time_s + 1.0 / writer.fps
         tip = tree.tip()
         if isinstance(tip, PlanSkill) and tip.status == Status.RUNNING:
             # Nothing moves while the planner thinks: do not spin a core on empty ticks.
             options.stop_event.wait(PLAN_POLL_PERIOD_S)
-    report = _report(cell, sim, services, planner, seed, root, started, interrupted)
+    report = _report(cell, session, planner, seed, root, started, interrupted)
     end_record = {
         "event": "end",
         "tick": tick,
@@ -276,7 +310,7 @@ def _publish(log, emit, tick, started, services, changes, written) -> None:
         emit(line)
 
 
-def _report(cell, sim, services, planner, seed, root, started, interrupted) -> dict[str, Any]:
+def _report(cell, session: CellSession, planner, seed, root, started, interrupted) -> dict[str, Any]:
     config = cell.config
     client = py_trees.blackboard.Client(name="report")
     for key in (keys.OPERATOR_REQUEST, keys.STOP_REASON, keys.ABORT_REASON, keys.LAST_PLAN):
@@ -288,7 +322,8 @@ def _report(cell, sim, services, planner, seed, root, started, interrupted) -> d
         steps.append(
             step_entry(keys.read(client, record_key), step.skill, interrupted=interrupted is not None)
         )
-    scene = sim.state()
+    # NB: the success check is judged on the true scene where the backend has one.
+    scene = session.ground_truth() if session.ground_truth is not None else session.perceive()
     verdict = check_success(
         scene, max_tilt_deg=config.success.max_tilt_deg, in_shelf_margin_m=config.success.in_shelf_margin_m
     )
@@ -296,10 +331,8 @@ def _report(cell, sim, services, planner, seed, root, started, interrupted) -> d
     stop_reason = keys.read(client, keys.STOP_REASON)
     if operator_request is None and stop_reason is not None:
         operator_request = f"{stop_reason}; the tree stopped and the robot is holding still"
-    specs = {placed.spec.name: placed.spec for placed in sim.scene_sample.objects}
-    notes = []
-    if not sim.last_reset.settled:
-        notes.append(f"objects still moved after {sim.last_reset.settle_steps} settle steps")
+    manifest = session.manifest
+    notes = session.scene_notes()
     abort_reason = keys.read(client, keys.ABORT_REASON)
     if abort_reason is not None:
         notes.append(f"aborted: {abort_reason}")
@@ -310,8 +343,8 @@ def _report(cell, sim, services, planner, seed, root, started, interrupted) -> d
         seed=seed,
         duration_s=time.perf_counter() - started,
         verdict=verdict,
-        kinds={name: spec.kind for name, spec in specs.items()},
-        roles={name: spec.role for name, spec in specs.items()},
+        kinds={entry.name: entry.kind for entry in manifest},
+        roles={entry.name: entry.role for entry in manifest},
         steps=steps,
         operator_request=operator_request,
         notes=notes,

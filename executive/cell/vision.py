@@ -1,7 +1,7 @@
-"""Wiring the perception package to a cell: camera models, cell geometry, expected objects.
+"""Vision as a cell's scene source: cameras and the object manifest in, the perceived scene out.
 
-The executive's Perceive step (and ``executive perceive``) use these to turn a cell file
-and its scene into the inputs :class:`perception.pipeline.PosePipeline` needs. The top
+The executive's Perceive step (and ``executive perceive``) use these to turn a cell's
+cameras and manifest into the inputs :class:`perception.pipeline.PosePipeline` needs. The top
 camera looks for the table item's top face; the side camera for each shelf object's front
 face. Object sizes come from the scene's object list (what a warehouse system reports);
 poses come from the images only.
@@ -10,14 +10,19 @@ poses come from the images only.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
+from dataclasses import replace
 
 import numpy as np
 
-from executive.config.schema import CameraConfig, CellConfig
-from perception.camera_model import Intrinsics, PinholeCamera
+from executive.backends.session import ManifestEntry
+from executive.config.geometry import cell_geometry
+from executive.config.schema import CellConfig
+from perception.camera import Camera
 from perception.features import DEFAULT_CONTRAST_THRESHOLD
-from perception.pipeline import CellGeometry, ObjectView
-from skills.scene import ShelfGeometry
+from perception.object_database import ObjectDatabase
+from perception.pipeline import ObjectView, PosePipeline
+from skills.scene import SceneState
 
 TABLE_CAMERA = "top"  # the camera over the table: finds the item (x, y, yaw)
 SHELF_CAMERA = "side"  # the camera facing the shelf: finds the shelf objects (y, z, roll)
@@ -35,37 +40,6 @@ SIFT_CONTRAST_THRESHOLD = {TABLE_CAMERA: DEFAULT_CONTRAST_THRESHOLD, SHELF_CAMER
 def contrast_threshold(camera_name: str) -> float:
     """SIFT's contrast threshold for a cell camera (OpenCV's default for unknown names)."""
     return SIFT_CONTRAST_THRESHOLD.get(camera_name, DEFAULT_CONTRAST_THRESHOLD)
-
-
-def camera_model(config: CameraConfig) -> PinholeCamera:
-    """The calibrated pinhole model of a cell camera (intrinsics from fov unless given)."""
-    width, height = config.resolution_px
-    if config.intrinsics is None:
-        intrinsics = Intrinsics.from_fov(width, height, config.fov_y_deg)
-    else:
-        given = config.intrinsics
-        intrinsics = Intrinsics(given.fx_px, given.fy_px, given.cx_px, given.cy_px, width, height)
-    distortion = config.distortion or (0.0, 0.0, 0.0, 0.0, 0.0)
-    return PinholeCamera.from_look_at(
-        config.position_in_world_m, config.look_at_in_world_m, intrinsics, distortion
-    )
-
-
-def shelf_geometry(config: CellConfig) -> ShelfGeometry:
-    """The shelf's pose and inner volume from the cell file."""
-    shelf = config.shelf
-    return ShelfGeometry(
-        position_in_world_m=tuple(shelf.pose.position_in_world_m),
-        yaw_rad=math.radians(shelf.pose.yaw_deg),
-        width_m=shelf.width_m,
-        depth_m=shelf.depth_m,
-        inner_height_m=shelf.inner_height_m,
-    )
-
-
-def cell_geometry(config: CellConfig) -> CellGeometry:
-    """What lifting needs from the cell: the table top and the shelf."""
-    return CellGeometry(table_top_height_m=config.table.top_height_m, shelf=shelf_geometry(config))
 
 
 def object_views(
@@ -101,54 +75,61 @@ class ObjectsNotFoundError(RuntimeError):
 
 
 class VisionPerceiver:
-    """The executive's vision source: renders the cell cameras, returns the perceived scene.
+    """The executive's vision source: reads the cell cameras, returns the perceived scene.
 
     The objects' poses come from :class:`perception.pipeline.PosePipeline` (each object from
-    the camera that looks for it); the fixtures and the shelf are the cell's calibration and
-    the gripper the robot's own state, as on a real cell. Never invents a pose: if an
+    the camera that looks for it); the fixtures, the shelf and the gripper come from
+    ``scene_template`` (the cell's calibration and the robot's own state: in simulation the
+    simulator's scene, whose object poses are all replaced). Never invents a pose: if an
     object is not found, :meth:`__call__` raises :class:`ObjectsNotFoundError`.
 
     Args:
-        sim: A ``SimCell`` built with ``render=True``.
+        config: The cell's config (cameras, table and shelf geometry).
+        cameras: The cell's cameras by name (:class:`perception.camera.Camera`).
         database: The object database (``executive perception build-db``).
+        manifest: Returns the objects the cell expects now (they change with the scene).
+        scene_template: Returns the scene whose object poses vision replaces.
     """
 
-    def __init__(self, sim, database):
-        self.sim = sim
+    def __init__(
+        self,
+        config: CellConfig,
+        cameras: Mapping[str, Camera],
+        database: ObjectDatabase,
+        manifest: Callable[[], tuple[ManifestEntry, ...]],
+        scene_template: Callable[[], SceneState],
+    ):
+        self.config = config
+        self.cameras = cameras
         self.database = database
-        self._pipeline = None  # built on the first call; keeps the references' keypoints
+        self.manifest = manifest
+        self.scene_template = scene_template
+        self._pipeline: PosePipeline | None = None  # built on the first call; keeps the references' keypoints
 
-    def __call__(self):
-        from dataclasses import replace
-
-        from executive.backends.sim.rendered_camera import SimRenderedCamera
-        from perception.pipeline import PosePipeline
-
-        config = self.sim.cell.config
+    def __call__(self) -> SceneState:
         if self._pipeline is None:
-            self._pipeline = PosePipeline(self.database, cell_geometry(config))
+            self._pipeline = PosePipeline(self.database, cell_geometry(self.config))
         pipeline = self._pipeline
-        truth = self.sim.state()
-        specs = {placed.spec.name: placed.spec for placed in self.sim.scene_sample.objects}
-        cameras = {c.name: c for c in config.cameras}
+        template = self.scene_template()
+        entries = {entry.name: entry for entry in self.manifest()}
         estimates: dict[str, object] = {}
         # The item is looked for on the table first and, once stowed, among the shelf
         # objects (the side camera, its front face, the way the shelf objects are found).
-        for pass_roles in ({}, {name: "shelf" for name, spec in specs.items() if spec.role == "item"}):
+        for pass_roles in ({}, {name: "shelf" for name, entry in entries.items() if entry.role == "item"}):
             todo = [
-                (name, spec.texture_key, pass_roles.get(name, spec.role), spec.size_m, spec.upright_axis)
-                for name, spec in specs.items()
+                (name, entry.texture_key, pass_roles.get(name, entry.role), entry.size_m, entry.upright_axis)
+                for name, entry in entries.items()
                 if name not in estimates
             ]
             if not todo:
                 break
             for camera_name, views in object_views(todo).items():
-                if not views or camera_name not in cameras:
+                if not views or camera_name not in self.cameras:
                     continue
-                camera = SimRenderedCamera(self.sim, camera_name)
+                camera = self.cameras[camera_name]
                 result = pipeline.perceive(
                     camera_name,
-                    camera_model(cameras[camera_name]),
+                    camera.model,
                     camera.capture(),
                     views,
                     contrast_threshold=contrast_threshold(camera_name),
@@ -156,7 +137,7 @@ class VisionPerceiver:
                 for detection in result.detections:
                     if detection.found and detection.state is not None:
                         estimates[detection.name] = detection.state
-        missing = [obj.name for obj in truth.objects if obj.name not in estimates]
+        missing = [obj.name for obj in template.objects if obj.name not in estimates]
         if missing:
             raise ObjectsNotFoundError(f"vision did not find {', '.join(missing)}")
         objects = tuple(
@@ -167,6 +148,6 @@ class VisionPerceiver:
                     float(v) for v in estimates[obj.name].quaternion_wxyz_in_world
                 ),
             )
-            for obj in truth.objects
+            for obj in template.objects
         )
-        return replace(truth, objects=objects)
+        return replace(template, objects=objects)

@@ -1,0 +1,105 @@
+"""The composition root: the one place that knows which backend serves a cell.
+
+:func:`open_cell` turns a validated cell file into a :class:`~executive.backends.session.CellSession`
+on its backend (the in-process simulator for ``backend.kind: sim``) and composes its scene
+source (ground truth, or vision over the session's cameras, as ``perception.source`` says).
+Every command, the tree's run, ``bench control`` and the benchmark scripts open their cell
+here; no other module imports a backend (``make lint``'s import contracts hold it).
+
+:func:`reference_database` and :func:`load_or_build_database` give the vision pipeline its
+object database, rendered by the simulator where no stored one covers the cell.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from executive.backends.session import CellSession, UnsupportedCellError
+from executive.config.loading import LoadedCell
+
+__all__ = ["UnsupportedCellError", "check_supported", "open_cell", "reference_database", "load_or_build_database"]
+
+
+def check_supported(cell: LoadedCell) -> None:
+    """Raises :class:`UnsupportedCellError` naming the field this build cannot serve."""
+    config = cell.config
+    if config.backend.kind != "sim":
+        raise UnsupportedCellError(
+            "backend.kind: 'zenoh' is valid but the zenoh robot backend is not implemented yet; use 'sim'"
+        )
+
+
+def open_cell(
+    cell: LoadedCell,
+    seed: int | None = None,
+    *,
+    render: bool = False,
+    database=None,
+) -> CellSession:
+    """Opens ``cell`` on its backend with the scene of ``seed`` (the cell's own when None).
+
+    Args:
+        cell: A validated cell.
+        seed: The first scene's seed.
+        render: Also read the cameras (video, images); vision cells always do.
+        database: The vision pipeline's object database (``perception.source: vision``);
+            built in memory from the simulator when None.
+
+    Returns:
+        The open session; the caller closes it (``with open_cell(...) as session:``).
+
+    Raises:
+        UnsupportedCellError: The cell needs a backend this build does not have.
+        executive.backends.session.SceneError: The cell admits no scene for ``seed``.
+        executive.backends.session.SimulationError: The scene cannot be simulated.
+    """
+    check_supported(cell)
+    import executive.backends.sim  # noqa: F401 - chooses headless rendering before mujoco loads
+    from executive.backends.sim.session import SimSession
+
+    vision = cell.config.perception.source == "vision"
+    session = SimSession(cell, seed, render=render or vision)
+    if vision:
+        from executive.cell.vision import VisionPerceiver
+
+        if database is None:  # references depend on the catalog and slots, not the seed
+            database = load_or_build_database(cell, None)[0]
+        session.perceiver = VisionPerceiver(
+            cell.config,
+            session.cameras,
+            database,
+            manifest=lambda: session.manifest,
+            scene_template=session.ground_truth,
+        )
+    return session
+
+
+def reference_database(cell: LoadedCell, *, source: str):
+    """Reference images of every object the cell can hold, rendered by the simulator
+    (:class:`perception.object_database.ObjectDatabase`; ``source`` records how)."""
+    import executive.backends.sim  # noqa: F401 - chooses headless rendering before mujoco loads
+    from executive.backends.sim.reference_views import build_reference_database
+
+    return build_reference_database(cell, source=source)
+
+
+def load_or_build_database(cell: LoadedCell, folder: Path | None):
+    """The object database from ``folder``, completed in memory for objects it lacks.
+
+    Returns:
+        The database and a note ("" when everything came from disk).
+    """
+    from perception.object_database import DatabaseError, ObjectDatabase
+
+    built = reference_database(cell, source="built in memory by executive perceive")
+    if folder is None:
+        return built, "object database built in memory (no --db given)"
+    try:
+        stored = ObjectDatabase.load(folder)
+    except DatabaseError as error:
+        return built, f"{error}; built the references in memory instead"
+    missing = sorted(set(built.entries) - set(stored.entries))
+    if not missing:
+        return stored, ""
+    extra = ObjectDatabase({key: built.entries[key] for key in missing}, built.source)
+    return stored.merged(extra), f"{folder}: lacks {missing}; built those in memory"

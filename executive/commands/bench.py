@@ -1,0 +1,121 @@
+"""``executive bench control``: Tables 2 and 3 in simulation, whole skill chains per method."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from executive.commands.common import (
+    EXIT_BAD_INPUT,
+    EXIT_SUCCESS,
+    non_negative_int,
+    positive_int,
+    print_problems,
+)
+from executive.config.loading import ConfigError, load_cell
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    bench = subparsers.add_parser("bench", help="evaluation benchmarks")
+    bench_commands = bench.add_subparsers(dest="bench_command", required=True)
+    control = bench_commands.add_parser(
+        "control", help="Tables 2 and 3 in simulation: whole skill chains per method"
+    )
+    control.add_argument("cells", type=Path, nargs="+")
+    control.add_argument("--trials", type=positive_int, default=20, help="seeds per cell (from --seed)")
+    control.add_argument("--seed", type=non_negative_int, default=0)
+    control.add_argument("--methods", default="ours,robocraft,heuristic,oracle")
+    control.add_argument("--oracle-trials", type=positive_int, help="fewer seeds for the (slow) oracle")
+    control.add_argument(
+        "--oracle-candidates", type=positive_int, default=32, help="GNN-best candidates re-scored in sim"
+    )
+    control.add_argument("--skills", help="skill set, e.g. push,transport (default: the cell's)")
+    control.add_argument(
+        "--budget-scale", type=float, default=1.0, help="multiplies the cell's planner samples"
+    )
+    control.add_argument(
+        "--prior",
+        choices=["cell", "heuristic", "none"],
+        default="cell",
+        help="the planner's search prior: the cell's planner.prior (default), or override it",
+    )
+    control.add_argument(
+        "--second-opinion",
+        default="cell",
+        metavar="KIND",
+        help="the cell's model.second_opinion (default 'cell'), 'none', or a checkpoint kind (ours_p16)",
+    )
+    control.add_argument(
+        "--workers",
+        type=non_negative_int,
+        help="rollout worker processes for the planned methods (default: the cells' planner.workers; 0: none)",
+    )
+    control.add_argument("--json", type=Path)
+    control.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from executive.cell.control_benchmark import METHODS, markdown, run_control, summarise
+    from executive.cell.open import UnsupportedCellError
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        print(f"error: --methods: unknown {unknown} (expected some of {', '.join(METHODS)})", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    chain = tuple(s.strip() for s in args.skills.split(",")) if args.skills else None
+    if chain is not None and chain not in (("push", "transport"), ("sweep", "push", "transport")):
+        print(
+            "error: --skills: the shipped demonstrations cover push,transport and sweep,push,transport",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    cells = []
+    for path in args.cells:
+        try:
+            cell = load_cell(path)
+        except ConfigError as error:
+            print_problems(error)
+            return EXIT_BAD_INPUT
+        if args.second_opinion != "cell":
+            model = cell.config.model.model_copy(
+                update={"second_opinion": None if args.second_opinion == "none" else args.second_opinion}
+            )
+            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
+        cells.append(cell)
+    results = []
+    from executive.cell.open import start_pool
+
+    workers = args.workers if args.workers is not None else max(cell.config.planner.workers for cell in cells)
+    pool = start_pool(cells[0], workers) if any(method != "heuristic" for method in methods) else None
+    try:
+        for method in methods:
+            trials = args.oracle_trials if method == "oracle" and args.oracle_trials else args.trials
+            seeds = {cell.config.cell_id: list(range(args.seed, args.seed + trials)) for cell in cells}
+            results += run_control(
+                cells,
+                [method],
+                seeds,
+                skills_override=chain,
+                budget_scale=args.budget_scale,
+                oracle_candidates=args.oracle_candidates,
+                prior=None if args.prior == "cell" else args.prior,
+                pool=pool,
+                progress=lambda line: print(line, flush=True),
+            )
+    except UnsupportedCellError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    finally:
+        if pool is not None:
+            pool.close()
+    table = summarise(results)
+    print(markdown(table))
+    if args.json:
+        from executive.cell.report import write_json_atomically
+
+        write_json_atomically(args.json, {"skills": list(chain) if chain else None, "rows": table})
+        print(f"written to {args.json}")
+    return EXIT_SUCCESS

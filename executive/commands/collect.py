@@ -1,0 +1,58 @@
+"""``executive collect``: collect dynamics data from random cells and skill parameters."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, non_negative_int, positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "collect", help="collect dynamics data (random cells and skill parameters)"
+    )
+    parser.add_argument(
+        "--cell", type=Path, default=Path("cell_configs/collection.yaml"), help="a collection cell"
+    )
+    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--episodes", type=positive_int, default=300)
+    parser.add_argument("--workers", type=positive_int, default=2)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--particles-per-object", type=positive_int, default=64)
+    parser.add_argument(
+        "--near-heuristic",
+        type=float,
+        default=0.0,
+        metavar="FRACTION",
+        help="share of episodes whose parameters are the heuristic's plus noise (default 0: all uniform)",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from executive.collect import CollectionError, collect
+
+    try:
+        counts = collect(
+            args.cell,
+            skill=args.skill,
+            episodes=args.episodes,
+            workers=args.workers,
+            seed=args.seed,
+            out=args.out,
+            particles_per_object=args.particles_per_object,
+            near_heuristic_fraction=args.near_heuristic,
+        )
+    except CollectionError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(
+        f"{args.skill}: {counts['recorded']} recorded, {counts['skipped']} skipped, "
+        f"{counts['already_done']} already in {args.out}"
+    )
+    for reason, count in sorted(counts["reasons"].items(), key=lambda item: -item[1]):
+        print(f"  skipped {count}: {reason}")
+    return EXIT_SUCCESS

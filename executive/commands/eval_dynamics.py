@@ -1,0 +1,110 @@
+"""``executive eval-dynamics``: Table 1, the rollout errors of dynamics models on a dataset split."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, positive_int
+from executive.config.loading import CHECKPOINT_DIR
+
+DEFAULT_CHECKPOINT_DIR = CHECKPOINT_DIR
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("eval-dynamics", help="Table 1: rollout errors of dynamics models")
+    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--split", default="test", choices=["test", "validation", "train", "all"])
+    parser.add_argument("--models", default="ours,robocraft,object", help="shipped checkpoints by name")
+    parser.add_argument("checkpoints", nargs="*", help="checkpoint files (instead of --models)")
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--figure", type=Path, help="PNG comparing predicted and true particles")
+    parser.add_argument("--figure-episodes", type=positive_int, default=3)
+    parser.add_argument(
+        "--record",
+        type=Path,
+        help="merge each checkpoint's mean test MSE into this JSON (models/checkpoints/test_errors.json "
+        "is what the planner's trust margin reads)",
+    )
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from models.dynamics.dataset import DatasetError, load_dataset
+    from models.dynamics.evaluation import episode_errors, paired_bootstrap, static_errors, summarise
+    from models.dynamics.training import TrainingError, load_model
+
+    if args.checkpoints:
+        stems = [Path(path).stem for path in args.checkpoints]
+        checkpoints = {
+            (f"{Path(path).parent.name}/{stem}" if stems.count(stem) > 1 else stem): Path(path)
+            for path, stem in zip(args.checkpoints, stems)
+        }
+    else:
+        names = args.models.split(",")
+        checkpoints = {name: DEFAULT_CHECKPOINT_DIR / f"{args.skill}_{name}.pt" for name in names}
+    try:
+        _, episodes, _ = load_dataset(args.data, None if args.split == "all" else args.split)
+        # NB: not the recorded test error: this measures it (and must, for a retrained model).
+        models = {name: load_model(path, test_error=False) for name, path in checkpoints.items()}
+    except (DatasetError, TrainingError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not episodes:
+        print(f"error: {args.data}: no {args.split} episodes", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    errors = {"static (no motion)": [static_errors(episode) for episode in episodes]}
+    for name, model in models.items():
+        errors[name] = [episode_errors(model, episode) for episode in episodes]
+        print(f"evaluated {name} on {len(episodes)} episodes", file=sys.stderr)
+    summary = {name: summarise(values) for name, values in errors.items()}
+    print(
+        f'| {args.skill} | MSE mm^2 | MSE / 1000 (the paper\'s "MSE (mm)" column) | EMD mm | CD mm | episodes |'
+    )
+    print("|---|---|---|---|---|---|")
+    for name, row in summary.items():
+        mse, emd, cd = row["mse_mm2"], row["emd_mm"], row["cd_mm"]
+        print(
+            f"| {name} | {mse['mean']:.2f} ± {mse['std']:.2f} | {mse['mean'] / 1000:.4f} ± {mse['std'] / 1000:.4f} | "
+            f"{emd['mean']:.2f} ± {emd['std']:.2f} | {cd['mean']:.2f} ± {cd['std']:.2f} | {row['episodes']} |"
+        )
+    names = list(models)
+    comparisons = {}
+    for first in names:
+        for second in names:
+            if first < second:
+                a = np.array([e.mse_mm2 for e in errors[first]])
+                b = np.array([e.mse_mm2 for e in errors[second]])
+                mean, low, high = paired_bootstrap(a, b)
+                comparisons[f"{first} - {second}"] = {"mse_mm2_difference": mean, "ci95": [low, high]}
+                print(
+                    f"paired MSE difference {first} - {second}: {mean:.2f} mm^2, 95% CI [{low:.2f}, {high:.2f}]"
+                )
+    if args.json:
+        payload = {name: row for name, row in summary.items()}
+        payload["paired_bootstrap"] = comparisons
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+    if args.record:
+        from models.dynamics.test_errors import record_test_errors
+
+        record_test_errors(
+            args.record,
+            {str(path): summary[name]["mse_mm2"]["mean"] for name, path in checkpoints.items()},
+            data=str(args.data),
+            split=args.split,
+            episodes=len(episodes),
+        )
+        print(f"test errors recorded in {args.record}")
+    if args.figure:
+        from models.dynamics.figures import prediction_figure
+
+        prediction_figure(models, episodes[: args.figure_episodes], args.figure)
+        print(f"figure written to {args.figure}")
+    return EXIT_SUCCESS

@@ -1,0 +1,92 @@
+"""``executive train``: train a dynamics model on a collected dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, non_negative_int, positive_int
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("train", help="train a dynamics model on a collected dataset")
+    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--model", required=True, choices=["ours", "robocraft", "object"])
+    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument(
+        "--out", type=Path, required=True, help="checkpoint path (.pt); figures go beside it as .json"
+    )
+    parser.add_argument("--epochs", type=positive_int, default=200)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--time-budget-s", type=float, default=1800.0)
+    parser.add_argument("--max-steps", type=positive_int, help="stop after this many optimiser steps")
+    parser.add_argument(
+        "--max-episodes", type=positive_int, help="train on the first N training episodes only"
+    )
+    parser.add_argument("--hidden", type=positive_int, help="MLP width (default 96)")
+    parser.add_argument(
+        "--particles-per-object", type=positive_int, help="use a prefix of the recorded particles"
+    )
+    parser.add_argument(
+        "--max-neighbours", type=positive_int, help="senders kept per receiver and relation (default 12)"
+    )
+    parser.add_argument(
+        "--propagation-steps", type=positive_int, help="rounds of message passing (default 3)"
+    )
+    parser.add_argument(
+        "--gripper-particles",
+        type=positive_int,
+        help="gripper particles per frame, a strided subset of the recorded 32 (default all)",
+    )
+    parser.add_argument(
+        "--mode",
+        choices=["rollout", "one_step"],
+        default="rollout",
+        help="train on rollouts through each episode's key poses (default) or on single transitions",
+    )
+    parser.add_argument(
+        "--no-object-pooling", action="store_true", help="particle models: no per-object pooling (ablation)"
+    )
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from models.dynamics.dataset import DatasetError
+    from models.dynamics.training import TrainingError, train
+
+    overrides = {
+        key: value
+        for key, value in (
+            ("hidden", args.hidden),
+            ("particles_per_object", args.particles_per_object),
+            ("max_neighbours", args.max_neighbours),
+            ("propagation_steps", args.propagation_steps),
+            ("gripper_particles", args.gripper_particles),
+        )
+        if value
+    }
+    if args.no_object_pooling:
+        overrides["object_pooling"] = False
+    try:
+        figures = train(
+            args.data,
+            skill=args.skill,
+            kind=args.model,
+            out=args.out,
+            epochs=args.epochs,
+            seed=args.seed,
+            time_budget_s=args.time_budget_s,
+            max_steps=args.max_steps,
+            max_episodes=args.max_episodes,
+            mode=args.mode,
+            **overrides,
+        )
+    except (DatasetError, TrainingError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(
+        f"{args.model} {args.skill}: {figures['epochs']} epochs ({figures['steps']} steps) in {figures['train_time_s']} s, "
+        f"best validation loss {figures['best_validation_loss']:.4f}; checkpoint {args.out}"
+    )
+    return EXIT_SUCCESS
