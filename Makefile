@@ -3,7 +3,7 @@
 #   make setup   create .venv/ (or reuse it) and install the project into it
 #   make run     setup, then run the main job: executive run cell_configs/shelf_035.yaml
 #   make test    setup, then the default test suite (unit + sim; `slow` tests excluded)
-#   make lint    ruff
+#   make lint    ruff and the import contracts (pyproject.toml: tool.importlinter)
 
 PYTHON ?= python3
 VENV := .venv
@@ -48,6 +48,7 @@ test: setup
 
 lint: setup
 	$(BIN)/ruff check executive skills models perception tests benchmarks
+	$(BIN)/lint-imports
 
 clean-venv:
 	rm -rf $(VENV)

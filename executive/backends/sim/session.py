@@ -1,4 +1,4 @@
-"""The simulated cell as a :class:`~executive.cell.session.CellSession`.
+"""The simulated cell as a :class:`~executive.backends.session.CellSession`.
 
 :class:`SimSession` owns one :class:`~executive.backends.sim.cell.SimCell` and hands out
 its robot (:class:`~executive.backends.sim.robot.SimRobot`), its rendered cameras, the
@@ -15,13 +15,13 @@ import numpy as np
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.rendered_camera import SimRenderedCamera
 from executive.backends.sim.robot import SimRobot
-from executive.cell.session import ManifestEntry
+from executive.backends.session import ManifestEntry
 from executive.config.loading import LoadedCell
 from skills.scene import SceneState
 
 
 class SimSession:
-    """A cell in the in-process simulator (see :class:`executive.cell.session.CellSession`).
+    """A cell in the in-process simulator (see :class:`executive.backends.session.CellSession`).
 
     Args:
         cell: A validated cell with ``backend.kind: sim``.
