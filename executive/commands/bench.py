@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
             cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
         cells.append(cell)
     results = []
-    from executive.cell.open import start_pool
+    from executive.cell.planning import start_pool
 
     workers = args.workers if args.workers is not None else max(cell.config.planner.workers for cell in cells)
     pool = start_pool(cells[0], workers) if any(method != "heuristic" for method in methods) else None
