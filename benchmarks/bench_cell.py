@@ -21,7 +21,7 @@ import time
 
 import mujoco
 
-from executive.backends.sim.cell import SimCell
+from executive.cell.open import open_cell
 from executive.config.loading import load_cell
 
 
@@ -44,8 +44,9 @@ def main() -> None:
     cell = load_cell(args.cell)
     print(f"building {args.cell} ...", flush=True)
     started = time.perf_counter()
-    sim = SimCell(cell, 0, render=True)
+    session = open_cell(cell, 0, render=True)
     first_build_s = time.perf_counter() - started
+    sim = session.simulator  # the physics itself: this benchmark times the simulator
     env = sim.env
     substeps = int(round(env.control_timestep / env.model_timestep))
     for _ in range(20):  # warm up (numba JIT of robosuite's controller)
@@ -84,10 +85,11 @@ def main() -> None:
 
     settle_s = _median_s(settle_only, 5)
 
-    catalog_sim = SimCell(load_cell(args.catalog_cell), 0)
+    catalog_session = open_cell(load_cell(args.catalog_cell), 0)
+    catalog_sim = catalog_session.simulator
     catalog_seeds = iter(range(100, 10_000))
     pose_only_s = _median_s(lambda: catalog_sim.reset(next(catalog_seeds)), 15)
-    catalog_sim.close()
+    catalog_session.close()
 
     print("timing rendering ...", flush=True)
     render_rows = []
@@ -96,7 +98,7 @@ def main() -> None:
         fps = 1.0 / _median_s(lambda name=camera.name: sim.render(name), 30)
         width, height = camera.resolution_px
         render_rows.append((camera.name, f"{width}x{height}", fps))
-    sim.close()
+    session.close()
 
     print()
     print(

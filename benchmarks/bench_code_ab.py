@@ -43,14 +43,13 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
     sys.path.insert(0, str(checkout))
     import torch
 
-    from executive.backends.sim.cell import SimCell
-    from executive.backends.sim.robot import SimRobot
+    from executive.cell.open import open_cell
+    from executive.cell.planning import SkillPlanner
+    from executive.cell.skills import CellSkills
+    from executive.config.demonstrations import load_demonstration
     from executive.config.loading import load_cell
-    from executive.demonstrations import load_demonstration
-    from executive.skill_planning import SkillPlanner
-    from executive.skill_runner import CellSkills
-    from models import planner
     from models.dynamics.training import load_planning_model
+    from models.planning import costs, planner
     from models.planning.optimisers import Budget
     from models.planning.rollout_pool import RolloutPool
 
@@ -65,12 +64,12 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
         """``name``'s shipped planning model, problem and heuristic prior, from the scene a
         run plans it in (transport after the heuristic push)."""
         network = load_planning_model(checkout / f"models/checkpoints/{name}_ours.pt")
-        with SimCell(cell, 0) as sim:
-            skills = CellSkills(cell, SimRobot(sim), sim.state)
+        with open_cell(cell, 0) as session:
+            skills = CellSkills(cell, session.robot, session.ground_truth)
             if name == "transport":
                 skills.execute("push", skills.heuristic("push"))
             skill_planner = SkillPlanner(cell, skills, demonstration, {name: network})
-            parts = skill_planner.problem(name, sim.state())
+            parts = skill_planner.problem(name, session.ground_truth())
         return network, parts.problem, skill_planner.prior(parts, "heuristic")
 
     pool = RolloutPool(workers) if workers else None
@@ -91,11 +90,11 @@ def _worker(checkout: Path, skill: str, workers: int, before: list[str]) -> None
 
     def nograd(seed: int) -> None:
         with torch.no_grad():
-            planner.candidate_costs(model, problem, candidates(BATCH, seed), cache)
+            costs.candidate_costs(model, problem, candidates(BATCH, seed), cache)
 
     def grad(seed: int) -> None:
         starts = candidates(STARTS, seed).requires_grad_(True)
-        planner.candidate_costs(model, problem, starts, cache).sum().backward()
+        costs.candidate_costs(model, problem, starts, cache).sum().backward()
 
     for seed in range(WARM_UP):
         nograd(seed)

@@ -25,9 +25,10 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from executive.backends.sim.cell import SimCell
+from executive.backends.session import CellSession
+from executive.cell.open import load_or_build_database, open_cell
 from executive.config.loading import load_cell
-from executive.perceive import load_or_build_database, perceive_scene
+from executive.perceive import perceive_scene
 
 TASK_CELLS = sorted(p for p in glob.glob("cell_configs/*.yaml") if not p.endswith("collection.yaml"))
 TARGET_FOUND, TARGET_POSITION_MM, TARGET_ANGLE_DEG = 0.95, 5.0, 3.0
@@ -50,15 +51,15 @@ def main() -> None:
     databases = {cell.config.cell_id: load_or_build_database(cell, None)[0] for cell in cells}
     rows, frames_ms = [], defaultdict(list)
     started = time.perf_counter()
-    sims: dict[str, SimCell] = {}
+    sessions: dict[str, CellSession] = {}
     try:
         for done, (cell, seed) in enumerate(plan, start=1):
             cell_id = cell.config.cell_id
-            if cell_id not in sims:
-                sims[cell_id] = SimCell(cell, seed, render=True)
+            if cell_id not in sessions:
+                sessions[cell_id] = open_cell(cell, seed, render=True, database=databases[cell_id])
             else:
-                sims[cell_id].reset(seed)
-            result = perceive_scene(sims[cell_id], databases[cell_id])
+                sessions[cell_id].reset(seed)
+            result = perceive_scene(sessions[cell_id], databases[cell_id])
             for obj in result.report["objects"]:
                 rows.append({"cell": cell_id, "seed": seed, **obj})
             for camera, ms in result.report["ms_per_frame"].items():
@@ -73,8 +74,8 @@ def main() -> None:
                 flush=True,
             )
     finally:
-        for sim in sims.values():
-            sim.close()
+        for session in sessions.values():
+            session.close()
     print(file=sys.stderr)
 
     print(

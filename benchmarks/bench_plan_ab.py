@@ -43,12 +43,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_planning import reference_path  # noqa: E402
 
-from executive.backends.sim.cell import SimCell  # noqa: E402
-from executive.backends.sim.robot import SimRobot  # noqa: E402
+from executive.cell.open import open_cell  # noqa: E402
+from executive.cell.planning import SkillPlanner  # noqa: E402
+from executive.cell.skills import CellSkills  # noqa: E402
+from executive.config.demonstrations import load_demonstration  # noqa: E402
 from executive.config.loading import load_cell  # noqa: E402
-from executive.demonstrations import load_demonstration  # noqa: E402
-from executive.skill_planning import SkillPlanner  # noqa: E402
-from executive.skill_runner import CellSkills  # noqa: E402
 from models.dynamics.training import load_planning_model  # noqa: E402
 from models.planning.optimisers import OPTIMISERS, Budget  # noqa: E402
 from models.planning.planner import plan  # noqa: E402
@@ -106,11 +105,11 @@ def main() -> int:
     torch.set_num_threads(args.threads)
     cell = load_cell(args.cell)
     demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
-    with SimCell(cell, 0) as sim:
-        skills = CellSkills(cell, SimRobot(sim), sim.state)
+    with open_cell(cell, 0) as session:
+        skills = CellSkills(cell, session.robot, session.ground_truth)
         if args.skill == "transport":
             skills.execute("push", skills.heuristic("push"))
-        scene = sim.state()
+        scene = session.ground_truth()
         names = [path.name for path in args.checkpoints]
         models = [load_planning_model(path) for path in args.checkpoints]
         if args.reference:

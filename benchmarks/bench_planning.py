@@ -54,12 +54,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from executive.backends.sim.cell import SimCell  # noqa: E402
-from executive.backends.sim.robot import SimRobot  # noqa: E402
+from executive.cell.open import open_cell  # noqa: E402
+from executive.cell.planning import CHECKPOINT_DIR, SkillPlanner  # noqa: E402
+from executive.cell.skills import CellSkills  # noqa: E402
+from executive.config.demonstrations import load_demonstration  # noqa: E402
 from executive.config.loading import load_cell  # noqa: E402
-from executive.demonstrations import load_demonstration  # noqa: E402
-from executive.skill_planning import CHECKPOINT_DIR, SkillPlanner  # noqa: E402
-from executive.skill_runner import CellSkills  # noqa: E402
 from models.dynamics.training import MAX_FIXTURES, MAX_OBJECTS, load_model, load_planning_model  # noqa: E402
 from models.dynamics.transitions import collate  # noqa: E402
 from models.planning.batched_rollout import gripper_layouts_for, rollout_candidates  # noqa: E402
@@ -233,8 +232,13 @@ def main() -> int:
 
     cell = load_cell(args.cell)
     demonstration = load_demonstration(cell.resolve(cell.config.demonstration))
-    sim = SimCell(cell, args.seed)
-    skills = CellSkills(cell, SimRobot(sim), sim.state)
+    session = open_cell(cell, args.seed)
+
+    def reset_skills() -> CellSkills:
+        """Resets the scene to ``args.seed``; the skills on the session's new robot."""
+        session.reset(args.seed)
+        return CellSkills(cell, session.robot, session.ground_truth)
+
     rows = []
     sim_seconds: dict[str, float] = {}
     for kind in args.kinds.split(","):
@@ -244,11 +248,11 @@ def main() -> int:
             model = reference_path(load_model(checkpoint))
             planning = load_planning_model(checkpoint)  # bfloat16 weights, as the executive plans
             reference = reference_path(load_planning_model(checkpoint))
+            skills = reset_skills()
             planner = SkillPlanner(cell, skills, demonstration, {skill: model})
-            sim.reset(args.seed)
             if skill == "transport":  # transport starts after a push, as in a run
                 skills.execute("push", skills.heuristic("push"))
-            start_scene = sim.state()
+            start_scene = session.ground_truth()
             parts = planner.problem(skill, start_scene)
             problem = parts.problem
             # The cell's prior (heuristic, half the samples around it, its trust margin) or none.
@@ -324,7 +328,7 @@ def main() -> int:
                 print(f"{tag} simulator cost of one candidate ...", flush=True)
                 sim_times = []
                 for _ in range(3):
-                    sim.reset(args.seed)
+                    skills = reset_skills()
                     if skill == "transport":
                         skills.execute("push", skills.heuristic("push"))
                     parameters = skills.heuristic(skill)
@@ -336,7 +340,7 @@ def main() -> int:
             fastest = max(v for k, v in row.items() if k.endswith("candidates_per_s"))
             row["simulator_over_gnn_cost_ratio"] = row["simulator_s_per_candidate"] * fastest
             rows.append(row)
-    sim.close()
+    session.close()
     if pool is not None:
         pool.close()
 

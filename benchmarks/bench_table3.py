@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from executive.bench_control import decisions_text  # noqa: E402
+from executive.cell.control_benchmark import decisions_text  # noqa: E402
 
 CELLS = {"shelf_035": 20, "shelf_018": 20, **{f"setup_{s}": 10 for s in "abcdef"}}
 ORACLE_CELLS = {"shelf_035": 5}

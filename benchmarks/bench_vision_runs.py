@@ -26,11 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from executive import vision
+from executive.cell import vision
+from executive.cell.run import RunOptions, run_tree_trials
 from executive.config.loading import load_cell
-from executive.tree.runner import RunOptions, run_tree_trials
 
 PERCEIVE_LOG: list[dict] = []
+CURRENT_SEED: list[int] = []  # the seed of the run now going (set by the runner's on_start)
 
 
 def _logging_perceiver(act_on: str):
@@ -39,12 +40,12 @@ def _logging_perceiver(act_on: str):
     estimate_scene = vision.VisionPerceiver.__call__
 
     def perceive(self):
-        truth = self.sim.state()
+        truth = self.scene_template()  # the session's ground truth (the simulator's scene)
         try:
             estimate, reason = estimate_scene(self), ""
         except vision.ObjectsNotFoundError as error:
             estimate, reason = None, str(error)
-        entry = {"seed": self.sim.seed, "robot_time_s": round(float(self.sim.data.time), 2)}
+        entry = {"seed": CURRENT_SEED[-1], "robot_time_s": round(float(truth.time_s), 2)}
         entry["not_found"] = reason
         entry["objects"] = {}
         for true in truth.objects:
@@ -78,7 +79,8 @@ def _run(cell, seeds: list[int], act_on: str, heuristic: bool) -> tuple[list[dic
     vision.VisionPerceiver.__call__ = _logging_perceiver(act_on)
     PERCEIVE_LOG.clear()
     try:
-        reports = run_tree_trials(cell, seeds, RunOptions(heuristic=heuristic))
+        options = RunOptions(heuristic=heuristic, on_start=lambda session, seed: CURRENT_SEED.append(seed))
+        reports = run_tree_trials(cell, seeds, options)
     finally:
         vision.VisionPerceiver.__call__ = original
     return reports, list(PERCEIVE_LOG)

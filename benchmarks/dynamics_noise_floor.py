@@ -53,8 +53,9 @@ MODELS = ("ours", "ours_full", "robocraft", "object")
 
 class DensityRedraw:
     """``before_skill`` hook: gives every object the density ``unit[k]`` of the way through its
-    range in the collection cell (:meth:`executive.backends.sim.cell.SimCell.set_densities`:
-    mass and inertia scaled, the state kept; the worker's next reset restores the seed's own).
+    range in the collection cell (``set_densities`` of the session's simulator, which
+    ``executive collect`` hands the hook: mass and inertia scaled, the state kept; the
+    worker's next reset restores the seed's own).
 
     ``unit``: one value in [0, 1] per scene object, in the scene's order.
     """

@@ -5,7 +5,7 @@ Usage: .venv/bin/python benchmarks/sweep_heuristic_grid.py CELL.yaml --seeds 0-9
 
 Each grid entry overrides constants of :mod:`skills.heuristics` (any ``SWEEP_*`` name); an
 empty entry ``{}`` is the shipped rule. Per seed the cell is reset once and every variant
-runs from the same physics snapshot (:meth:`SimCell.snapshot` / ``restore``). Prints one
+runs from the same physics snapshot (the session's ``snapshot`` / ``restore``). Prints one
 JSON line per run (parameters, execution state, per-object tilt, whether every shelf object
 ends upright and inside) and a summary per variant. This is how the shipped sweep rule was
 chosen (benchmarks/README.md); develop on a cell's seeds 0-9 and judge on others.
@@ -18,10 +18,9 @@ import json
 import time
 
 import skills.heuristics as heuristics
-from executive.backends.sim.cell import SimCell
-from executive.backends.sim.robot import SimRobot
+from executive.cell.open import open_cell
+from executive.cell.skills import CellSkills
 from executive.config.loading import load_cell
-from executive.skill_runner import CellSkills
 
 
 def _seeds(text: str) -> list[int]:
@@ -46,15 +45,15 @@ def main() -> None:
             parser.error(f"--grid: unknown constants {sorted(unknown)} (known: {', '.join(names)})")
     cell = load_cell(args.cell)
     rows = []
-    with SimCell(cell, args.seeds[0]) as sim:
+    with open_cell(cell, args.seeds[0]) as session:
         for seed in args.seeds:
-            sim.reset(seed)
-            start = sim.snapshot()
+            session.reset(seed)
+            start = session.snapshot()
             for variant in args.grid:
-                sim.restore(start)
+                session.restore(start)  # a new robot: read it below
                 for name, value in shipped.items():
                     setattr(heuristics, name, variant.get(name, value))
-                runner = CellSkills(cell, SimRobot(sim), sim.state)
+                runner = CellSkills(cell, session.robot, session.ground_truth)
                 parameters = runner.heuristic("sweep")
                 started = time.perf_counter()
                 outcome = runner.execute("sweep", parameters)

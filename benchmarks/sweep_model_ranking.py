@@ -22,12 +22,10 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
-from executive.backends.sim.cell import SimCell
-from executive.backends.sim.robot import SimRobot
+from executive.cell.open import open_cell
+from executive.cell.planning import SkillPlanner, load_planner_parts
+from executive.cell.skills import CellSkills
 from executive.config.loading import load_cell
-from executive.run_setup import load_planner_parts
-from executive.skill_planning import SkillPlanner
-from executive.skill_runner import CellSkills
 from models.dynamics.training import load_model
 from models.planning.costs import candidate_costs, outcome_costs
 from models.planning.optimisers import random_candidates
@@ -40,31 +38,32 @@ def _seeds(text: str) -> list[int]:
     return list(range(int(first), int(last) + 1)) if last else [int(s) for s in text.split(",")]
 
 
-def _problem(cell, demonstration, models, sim):
-    planner = SkillPlanner(cell, CellSkills(cell, SimRobot(sim), sim.state), demonstration, models)
-    return planner, planner.problem("sweep", sim.state())
+def _problem(cell, demonstration, models, session):
+    skills = CellSkills(cell, session.robot, session.ground_truth)
+    planner = SkillPlanner(cell, skills, demonstration, models)
+    return planner, planner.problem("sweep", session.ground_truth())
 
 
 def simulate(seeds: list[int], count: int, out: str) -> None:
     cell = load_cell(CELL)
     demonstration, models, _ = load_planner_parts(cell)
     rows = []
-    with SimCell(cell, seeds[0]) as sim:
+    with open_cell(cell, seeds[0]) as session:
         for seed in seeds:
-            sim.reset(seed)
-            start = sim.snapshot()
-            planner, parts = _problem(cell, demonstration, models, sim)
+            session.reset(seed)
+            start = session.snapshot()
+            planner, parts = _problem(cell, demonstration, models, session)
             space = parts.problem.space
             candidates = random_candidates(
                 count, len(space.names), torch.Generator().manual_seed(seed), planner.prior(parts), first=True
             )
             real, upright = [], []
             for candidate in candidates:
-                sim.restore(start)
-                skills = CellSkills(cell, SimRobot(sim), sim.state)
+                session.restore(start)  # a new robot: read it below
+                skills = CellSkills(cell, session.robot, session.ground_truth)
                 parameters = {n: float(v) for n, v in zip(space.names, space.to_physical(candidate))}
                 outcome = skills.execute("sweep", parameters)
-                particles = planner.particles_of(sim.state(), parts)
+                particles = planner.particles_of(session.ground_truth(), parts)
                 real.append(float(outcome_costs(particles[None], parts.problem)[0]))
                 upright.append(bool(outcome.checks["shelf_upright"]) and outcome.state.value == "succeeded")
             rows.append({"seed": seed, "candidates": candidates.tolist(), "real": real, "upright": upright})
@@ -80,14 +79,14 @@ def score(path: str, checkpoints: list[str]) -> None:
     demonstration, models, _ = load_planner_parts(cell)
     with open(path) as handle:
         rows = json.load(handle)
-    with SimCell(cell, rows[0]["seed"]) as sim:
+    with open_cell(cell, rows[0]["seed"]) as session:
         for checkpoint in checkpoints:
             chosen = dict(models, sweep=load_model(checkpoint))
             picks, correlations = 0, []
             print(f"\n{checkpoint}")
             for row in rows:
-                sim.reset(row["seed"])
-                _, parts = _problem(cell, demonstration, chosen, sim)
+                session.reset(row["seed"])
+                _, parts = _problem(cell, demonstration, chosen, session)
                 with torch.no_grad():
                     candidates = torch.tensor(row["candidates"], dtype=torch.float64)
                     predicted = candidate_costs(chosen["sweep"], parts.problem, candidates).numpy()

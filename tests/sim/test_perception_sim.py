@@ -14,12 +14,10 @@ import json
 import numpy as np
 import pytest
 
-from executive.backends.sim.cell import SimCell
-from executive.backends.sim.reference_views import build_reference_database
-from executive.backends.sim.rendered_camera import SimRenderedCamera
+from executive.cell.open import open_cell, reference_database
+from executive.config.geometry import camera_model, cell_geometry
 from executive.config.loading import load_cell
 from executive.perceive import perceive_scene
-from executive.vision import camera_model, cell_geometry
 from perception.camera import Camera
 from perception.pipeline import ObjectView, PosePipeline
 from tests.cli_helpers import run_executive
@@ -28,13 +26,13 @@ from tests.cli_helpers import run_executive
 @pytest.fixture(scope="module", params=["setup_a", "setup_c", "setup_d", "setup_f"])
 def perceived(request):
     cell = load_cell(f"cell_configs/{request.param}.yaml")
-    database = build_reference_database(cell)
-    with SimCell(cell, 0, render=True) as sim:
-        yield sim, database, perceive_scene(sim, database)
+    database = reference_database(cell, source="")
+    with open_cell(cell, 0, render=True) as session:
+        yield session, database, perceive_scene(session, database)
 
 
 def test_every_object_found_within_tolerance(perceived):
-    sim, _, result = perceived
+    _, _, result = perceived
     objects = result.report["objects"]
     assert {o["camera"] for o in objects} == {"top", "side"}
     for obj in objects:
@@ -45,34 +43,37 @@ def test_every_object_found_within_tolerance(perceived):
 
 
 def test_an_object_out_of_view_is_not_found(perceived):
-    sim, database, _ = perceived
-    item = next(p.spec for p in sim.scene_sample.objects if p.spec.role == "item")
-    camera = SimRenderedCamera(sim, "side")
+    session, database, _ = perceived
+    item = next(entry for entry in session.manifest if entry.role == "item")
+    camera = session.cameras["side"]
     assert isinstance(camera, Camera)
     # The side camera faces the shelf; the item lies on the table behind it.
     view = ObjectView("item", item.texture_key, "item", item.size_m, 1, "+z", "table")
-    frame = PosePipeline(database, cell_geometry(sim.cell.config)).perceive(
+    frame = PosePipeline(database, cell_geometry(session.cell.config)).perceive(
         "side", camera.model, camera.capture(), [view]
     )
     assert not frame.detections[0].found and frame.detections[0].state is None
 
 
 def test_rendered_camera_matches_the_camera_model(perceived):
-    sim, _, _ = perceived
+    session, _, _ = perceived
     # The item's top-face centre, projected with perception's model, lands on the item in
     # the rendered frame (its texture differs from the white table around it).
-    camera = SimRenderedCamera(sim, "top")
-    item = next(o for o in sim.state().objects if o.role == "item")
+    camera = session.cameras["top"]
+    item = next(o for o in session.ground_truth().objects if o.role == "item")
     centre = np.array(item.position_in_world_m) + [0, 0, item.size_m[2] / 2]
-    u, v = camera_model(next(c for c in sim.cell.config.cameras if c.name == "top")).project(centre[None])[0]
+    top = next(c for c in session.cell.config.cameras if c.name == "top")
+    u, v = camera_model(top).project(centre[None])[0]
     image = camera.capture()
     assert image.shape == (480, 640, 3)
     assert image[int(round(v)), int(round(u))].astype(int).sum() < 3 * 240  # not the white table
 
 
 def test_renders_filter_textures_anisotropically(perceived):
-    sim, _, _ = perceived
+    session, _, _ = perceived
     from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
+
+    sim = session.simulator  # the renderer's GL context is the simulator's own
 
     sim.render("side")  # binds the cell's GL context
     context = sim.env.sim._render_context_offscreen
@@ -84,11 +85,11 @@ def test_renders_filter_textures_anisotropically(perceived):
 def test_the_curved_clorox_bottle_is_found_by_its_relief():
     # setup_f seed 0: the jug lies on the table; its top is two cylinders, not a plane.
     cell = load_cell("cell_configs/setup_f.yaml")
-    database = build_reference_database(cell)
+    database = reference_database(cell, source="")
     assert "+z" in database.entry("clorox_bottle").reliefs_m
     assert not database.entry("kelloggs_box").reliefs_m  # a box is its own cuboid
-    with SimCell(cell, 0, render=True) as sim:
-        report = perceive_scene(sim, database).report
+    with open_cell(cell, 0, render=True) as session:
+        report = perceive_scene(session, database).report
     item = next(o for o in report["objects"] if o["name"] == "item")
     assert item["found"], item
     assert item["position_error_mm"] < 5.0 and item["angle_error_deg"] < 2.0, item
