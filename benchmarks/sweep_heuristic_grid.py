@@ -3,7 +3,7 @@
 Usage: .venv/bin/python benchmarks/sweep_heuristic_grid.py CELL.yaml --seeds 0-9 \
            --grid '[{"SWEEP_TILT_DEG": 0}, {"SWEEP_TILT_DEG": 5, "SWEEP_OVERTRAVEL_M": -0.01}]' [--json PATH]
 
-Each grid entry overrides constants of :mod:`skills.heuristics` (any ``SWEEP_*`` name); an
+Each grid entry overrides constants of :mod:`skills.sweep` (any ``SWEEP_*`` name); an
 empty entry ``{}`` is the shipped rule. Per seed the cell is reset once and every variant
 runs from the same physics snapshot (the session's ``snapshot`` / ``restore``). Prints one
 JSON line per run (parameters, execution state, per-object tilt, whether every shelf object
@@ -17,7 +17,7 @@ import argparse
 import json
 import time
 
-import skills.heuristics as heuristics
+import skills.sweep as heuristics  # the sweep rule's tuned constants live with the sweep
 from executive.cell.open import open_cell
 from executive.cell.skills import CellSkills
 from executive.config.loading import load_cell

@@ -11,8 +11,9 @@ draws over the whole box rarely stand the objects up (sweep: 10 of 256 recorded 
 ended below 10 deg), so a model trained on them has never seen the outcome a planner
 wants. These draws come after the uniform ones, so f = 0 reproduces older datasets
 exactly. Sweep and push start from the settled
-scene; transport first runs a heuristic push, unrecorded, and is skipped if that push leaves
-no graspable overhang. The skill then runs in the simulator and the scene is recorded at the
+scene; a skill with ``collection_prerequisites`` (transport: push) first runs them with
+heuristic parameters, unrecorded, and is skipped if one of them fails its verification (the
+push leaves no graspable overhang). The skill then runs in the simulator and the scene is recorded at the
 start and at every key pose reached (see :mod:`models.dynamics.dataset` for the format).
 
 Episodes that cannot be recorded (no scene fits, objects interpenetrate, an object leaves
@@ -170,12 +171,13 @@ def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | Non
     """Runs and records one episode in this worker's simulator.
 
     ``before_skill``: called with the session's simulator (``CellSession.simulator``) right
-    before the recorded skill starts (after transport's preceding push); the noise-floor
+    before the recorded skill starts (after its prerequisites, e.g. transport's push); the noise-floor
     benchmark (``benchmarks/dynamics_noise_floor.py``) changes the objects' masses there.
     """
     from executive.backends.session import SceneError, SimulationError
     from executive.cell.skills import CellSkills
     from skills.execution import ExecutionState
+    from skills.registry import primitive
 
     skill, particles = _WORKER["skill"], _WORKER["particles"]
     record = {
@@ -192,12 +194,11 @@ def _run_episode(plan: EpisodePlan, before_skill: Callable[[object], None] | Non
         session = _session_for(plan)
         sim, robot = session.simulator, session.robot  # collection records the simulator's truth
         skills = CellSkills(session.cell, robot, session.ground_truth)
-        if skill == "transport":
-            push = skills.execute("push", skills.heuristic("push"), settle=False)  # as the data always was
-            if push.state is not ExecutionState.SUCCEEDED or not push.checks["graspable"]:
-                record["reason"] = (
-                    f"the push before transport left no graspable overhang ({push.checks.get('overhang_m')} m)"
-                )
+        for name in primitive(skill).collection_prerequisites:
+            first = skills.execute(name, skills.heuristic(name), settle=False)  # as the data always was
+            passed, verdict = primitive(name).verify(first.checks, skills.limits)
+            if first.state is not ExecutionState.SUCCEEDED or not passed:
+                record["reason"] = f"the {name} before {skill} did not pass ({first.state.value}; {verdict})"
                 return record
         parameters = plan.parameters
         if plan.heuristic_offsets is not None:
@@ -291,6 +292,7 @@ def collect(
     from tqdm import tqdm
 
     from models.dynamics.dataset import DatasetError, completed_indices, open_for_writing, write_episode
+    from skills.registry import primitive, skill_names
 
     try:
         cell = load_cell(cell_path)
@@ -298,11 +300,13 @@ def collect(
         raise CollectionError(str(error).splitlines()[0]) from None
     if cell.config.collection is None:
         raise CollectionError(f"{cell_path}: not a collection cell (it has no 'collection' section)")
-    if skill not in {s.skill for s in cell.config.skills} or (
-        skill == "transport" and "push" not in {s.skill for s in cell.config.skills}
-    ):
+    steps = {s.skill for s in cell.config.skills}
+    before = primitive(skill).collection_prerequisites if skill in skill_names() else ()
+    if any(name not in steps for name in (skill, *before)):
         raise CollectionError(
-            f"{cell_path}: skill {skill!r} (and push, for transport) must be steps of the cell"
+            f"{cell_path}: skill {skill!r}"
+            + (f" and what runs before it ({', '.join(before)})" if before else "")
+            + " must be steps of the cell"
         )
     if episodes < 1 or workers < 1 or particles_per_object < 1:
         raise CollectionError("--episodes, --workers and --particles-per-object must be at least 1")

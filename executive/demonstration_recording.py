@@ -25,15 +25,17 @@ def record_demonstration(
 
     Raises:
         RecordingError: A skill did not succeed or the final success check failed; only a
-            successful stow becomes a demonstration. With a sweep that is the cell's success
-            check; without one (the 2-skill set leaves the shelf objects leaning) it is the
-            item's part of it: inside the shelf and upright.
+            successful stow becomes a demonstration. With a sweep (a skill that
+            ``stands_shelf_objects_up``) that is the cell's success check; without one (the
+            2-skill set leaves the shelf objects leaning) it is the item's part of it: inside
+            the shelf and upright.
     """
     from executive.cell.open import open_cell
     from executive.cell.skills import CellSkills
     from executive.success_check import check_success
     from skills.execution import ExecutionState
     from skills.goals import keyframe_from_scene, lean_sign_of
+    from skills.registry import primitive
 
     session = open_cell(cell, seed)
     truth = session.ground_truth  # a demonstration records the true scene
@@ -54,7 +56,8 @@ def record_demonstration(
             max_tilt_deg=cell.config.success.max_tilt_deg,
             in_shelf_margin_m=cell.config.success.in_shelf_margin_m,
         )
-        judged = [v for v in verdict.objects if "sweep" in parameters or final.object(v.name).role == "item"]
+        whole_cell = any(primitive(skill).stands_shelf_objects_up for skill in parameters)
+        judged = [v for v in verdict.objects if whole_cell or final.object(v.name).role == "item"]
         if not all(v.success for v in judged):
             failing = ", ".join(
                 f"{v.name} (protrusion {v.protrusion_m * 1000:.0f} mm, tilt {v.tilt_deg:.1f} deg)"

@@ -28,6 +28,10 @@ serves other shelf widths and object counts by this rule (:func:`goals_for`):
    table does not mirror with the lean direction, so neither does this displacement.
 5. Objects the skill should not move (the shelf objects during push, the item during sweep)
    get their current pose as the goal.
+
+Which of these rules a skill's goal follows is declared by its primitive
+(:mod:`skills.registry`): ``keeps_shelf_objects`` (rule 5 for the shelf objects, else rule
+2) and ``item_goal``: ``keep`` (rule 5), ``shift`` (rule 4) or ``place`` (rule 3).
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from typing import Literal
 
 import numpy as np
 
+from skills.registry import primitive
 from skills.scene import (
     ObjectState,
     SceneState,
@@ -252,6 +257,7 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         raise KeyError(
             f"the demonstration has no {skill!r} keyframe (it has {', '.join(demonstration.skills)})"
         )
+    traits = primitive(skill)
     shelf = scene.shelf
     lean_sign = lean_sign_of(scene)
     keyframe, before = demonstration.keyframe(skill), demonstration.before(skill)
@@ -281,7 +287,7 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
     demo_stack, scene_stack = 0.0, 0.0
     stack_edge_y = wall_y
     for rank, obj in enumerate(scene_ranked):
-        if skill == "push":  # push must leave every shelf object where it is
+        if traits.keeps_shelf_objects:  # e.g. push must leave every shelf object where it is
             goals[obj.name] = _current(obj)
             continue
         if rank >= len(demo_ranked):
@@ -305,9 +311,9 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         demo_stack += _thickness_m(demo)
         scene_stack += _thickness_m(obj)
 
-    if skill == "sweep":
+    if traits.item_goal == "keep":
         goals[scene_item.name] = _current(scene_item)
-    elif skill == "push":
+    elif traits.item_goal == "shift":
         demo_before = next(obj for obj in demonstration.before(skill).objects if obj.role == "item")
         demo_after = next(obj for obj in demonstration.keyframe(skill).objects if obj.role == "item")
         shift = np.array(demo_after.position_in_shelf_m) - np.array(demo_before.position_in_shelf_m)
@@ -317,7 +323,7 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         start_rotation = inverse @ scene_item.rotation_in_world()
         world = _to_world(shelf, start_position + shift, turn @ start_rotation)
         goals[scene_item.name] = ObjectGoal(scene_item.name, "pose", demo_item.name, *world)
-    else:  # transport: the item into the free space, the demo's gap from the stack
+    else:  # "place" (transport): the item into the free space, the demo's gap from the stack
         demo_edge = -demo_width / 2 if lean_sign > 0 else demo_width / 2
         for obj in demo_shelf:
             ys = _corners(obj.size_m, obj.rotation_in_shelf(), np.array(obj.position_in_shelf_m))[:, 1]

@@ -1,10 +1,17 @@
-"""What every behavior primitive is: a parameter space and a batched key-pose function.
+"""What every behavior primitive is: its parameters, key poses, heuristic, checks and verdict.
 
 A primitive turns (context, parameters) into K end-effector key poses. The function is
 batched and differentiable (torch): planners call :meth:`Primitive.key_poses` on a batch of
 B parameter vectors; execution calls :meth:`Primitive.motion_goal`, which runs the very
 same function on one vector and attaches each pose's static execution settings (gripper
 command, speed, tolerance), so what is planned and what is executed cannot drift apart.
+
+Everything else the executive needs to know about one primitive is declared on its
+:class:`Primitive` subclass too (one module per primitive, registered in
+:mod:`skills.registry`): the hard limits of its parameters, the heuristic baseline's rule,
+what it measures on the scenes before and after it and how that is judged, the text of its
+verify node, how a demonstration's keyframe maps onto its goal, and which skills must run
+before it when collecting dynamics data.
 
 Gripper orientations are built from ``DOWN``: the grip site's z axis pointing down, its x
 axis (the fingers' closing axis) along world +y.
@@ -14,12 +21,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
 
 import torch
 
 from skills.context import SkillContext
+from skills.parameter_spaces import ParameterSpec
 from skills.robot import GripperCommand, KeyPose, KeyPoseSettings, MotionGoal
 from skills.rotations import quaternion_about_axis, quaternion_from_matrix_constant, quaternion_multiply
+from skills.scene import SceneState
 
 DOWN_WXYZ = quaternion_from_matrix_constant([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
 """Gripper pointing down, fingers closing along world y (the arm's home orientation)."""
@@ -63,11 +73,59 @@ class KeyPoseBatch:
     quaternions_wxyz_in_world: torch.Tensor
 
 
-class Primitive(ABC):
-    """A behavior primitive; subclasses define ``name``, ``specs`` and ``key_poses``."""
+@dataclass(frozen=True)
+class PrimitiveLimits:
+    """The cell's thresholds that a primitive's checks and verdict read.
 
-    name: str
-    specs: tuple[KeyPoseSettings, ...]
+    Attributes:
+        max_tilt_deg: Largest tilt from upright an object may end with (``success.max_tilt_deg``).
+        in_shelf_margin_m: How far an object's corners may protrude from the shelf and still
+            count as inside (``success.in_shelf_margin_m``).
+        table_edge_y_m: World y of the table edge the item lies at.
+    """
+
+    max_tilt_deg: float
+    in_shelf_margin_m: float
+    table_edge_y_m: float
+
+
+ItemGoal = Literal["keep", "shift", "place"]
+ITEM_GOALS: tuple[str, ...] = ("keep", "shift", "place")
+
+
+class Primitive(ABC):
+    """A behavior primitive.
+
+    Subclasses define ``name``, ``specs``, ``parameters``, ``verify_label``,
+    :meth:`key_poses`, :meth:`heuristic_values`, :meth:`checks` and :meth:`verify`, and
+    set the goal-mapping traits and ``collection_prerequisites`` where the defaults do not fit.
+    """
+
+    name: ClassVar[str]
+    """The skill's name in cell files, on the command line and in reports."""
+    specs: ClassVar[tuple[KeyPoseSettings, ...]]
+    """Static execution settings of each key pose (K of them), in order."""
+    parameters: ClassVar[tuple[ParameterSpec, ...]]
+    """The parameters in canonical order, with the hard limits any cell's bounds must lie in."""
+    verify_label: ClassVar[str]
+    """What its verify node checks, in the node's name; ``{tilt}`` becomes the cell's
+    ``success.max_tilt_deg``."""
+    keeps_shelf_objects: ClassVar[bool] = False
+    """Goal mapping: every shelf object's goal is its current pose (the skill must not move
+    them). False: the shelf objects get the demonstration's poses, matched by rank."""
+    item_goal: ClassVar[ItemGoal] = "keep"
+    """Goal mapping of the item: ``keep`` its current pose, ``shift`` it by the
+    demonstration item's displacement during the skill (the same overhang past the table
+    edge), or ``place`` it into the shelf's free space at the demonstration's gap from the
+    stack."""
+    item_must_end_inside: ClassVar[bool] = False
+    """Planning: the item's goal particles must lie inside the shelf."""
+    stands_shelf_objects_up: ClassVar[bool] = False
+    """The skill is what leaves the shelf objects upright: a demonstration that includes it
+    must pass the whole cell success check, one without it only the item's part."""
+    collection_prerequisites: ClassVar[tuple[str, ...]] = ()
+    """Skills that run (heuristic parameters, unrecorded) before this one in each episode of
+    ``executive collect``; each must succeed and pass its verification."""
     free_motion_poses: int = 0
     """How many leading key poses the gripper must reach without touching anything (the
     approach before the first intended contact); planners reject candidates whose gripper
@@ -87,6 +145,32 @@ class Primitive(ABC):
 
         Returns:
             Shape (B, K, ...) key poses, K = ``len(self.specs)``.
+        """
+
+    @abstractmethod
+    def heuristic_values(self, context: SkillContext) -> dict[str, float]:
+        """The heuristic baseline's parameters for ``context``, before clipping.
+
+        :func:`skills.heuristics.heuristic_parameters` clips them into a cell's bounds.
+
+        Returns:
+            Physical value of every parameter by name.
+        """
+
+    @abstractmethod
+    def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
+        """What the skill was for, measured on the scenes before and after it.
+
+        Returns:
+            JSON-ready measurements and flags (they go into reports as they are).
+        """
+
+    @abstractmethod
+    def verify(self, checks: dict[str, Any], limits: PrimitiveLimits) -> tuple[bool, str]:
+        """The verdict on :meth:`checks`' measurements.
+
+        Returns:
+            (whether the skill did what it was for, one line saying what was measured).
         """
 
     def motion_goal(

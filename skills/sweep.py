@@ -8,27 +8,57 @@ about the shelf's depth axis (positive tips the fingers towards that wall).
 The gripper enters from above in the free space beside the objects (fingers closed and
 lined up along the shelf's depth, the gripper's narrow side across the slot), tilts in free
 space above the shelf, descends, slides, lifts out and retreats in front of the shelf.
+
+Heuristic: start a little into the free space beside the objects, sweep low on their feet,
+tipped slightly towards the lean wall, and stop just short of where the upright stack ends.
+Checks: the shelf objects' tilt before and after, and whether every one of them now stands
+within the cell's ``max_tilt_deg`` and inside the shelf.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
 import torch
 
 from skills.context import SkillContext
+from skills.parameter_spaces import ParameterSpec
 from skills.primitive import (
     DOWN_FINGERS_ALONG_X_WXYZ,
     KeyPoseBatch,
     KeyPoseSettings,
     Primitive,
+    PrimitiveLimits,
     press,
     stack_poses,
     via,
 )
 from skills.robot import GripperCommand
 from skills.rotations import quaternion_about_axis, quaternion_multiply
+from skills.scene import SceneState
 
 CLEARANCE_ABOVE_OBJECTS_M = 0.07  # grip site above the tallest object when entering/leaving
 RETREAT_M = 0.15  # ends in front of the shelf, so the posture reset that follows is short
+
+# The heuristic (tuned on shelf_035.yaml seeds 0-4 by watching runs; benchmarks/README.md).
+SWEEP_HEIGHT_M = 0.05  # grip site above the board: low on the objects' feet
+SWEEP_START_CLEARANCE_M = 0.04  # start this far into the free space from the objects ...
+SWEEP_MIN_START_CLEARANCE_M = 0.02  # ... but closer in a narrow free space, never closer than this,
+SWEEP_WRIST_ROOM_M = 0.035  # so that this much of the free space stays between start and free wall
+# Fingers tipped 5 deg towards the lean wall: a vertical palm leaves the stack at 11-12 deg
+# (the feet slide, the tops stay), 10 deg made the wrist hit the free wall on 5 of 10 seeds.
+SWEEP_TILT_DEG = 5.0
+# Stop 1 cm short of the upright stack: 2 cm short left ~10 deg, going all the way tipped
+# the last object past upright on 3 of 10 seeds (shelf_035 seeds 0-9, benchmarks/README.md).
+SWEEP_OVERTRAVEL_M = -0.01
+GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction
+
+
+def mean_shelf_tilt_deg(scene: SceneState) -> float:
+    """Mean tilt of the shelf objects (deg)."""
+    tilts = [obj.tilt_deg() for obj in scene.objects if obj.role == "shelf"]
+    return float(np.mean(tilts)) if tilts else 0.0
 
 
 class Sweep(Primitive):
@@ -36,6 +66,16 @@ class Sweep(Primitive):
 
     name = "sweep"
     free_motion_poses = 2
+    parameters = (
+        ParameterSpec("y_m", -0.20, 0.20, "start offset along the shelf from its centre"),
+        ParameterSpec("h_m", 0.0, 0.30, "sweeping height above the shelf board"),
+        ParameterSpec("d_m", 0.0, 0.35, "sliding distance along the shelf"),
+        ParameterSpec("theta_deg", -90.0, 90.0, "gripper rotation during the sweep"),
+    )
+    verify_label = "shelf objects upright, <= {tilt:g} deg, inside"
+    keeps_shelf_objects = False  # they get the demonstration's poses
+    item_goal = "keep"  # the item stays on the table
+    stands_shelf_objects_up = True
     specs = (
         KeyPoseSettings(
             "above",
@@ -70,3 +110,50 @@ class Sweep(Primitive):
         )
         positions = [point(y, clear), point(y, h), point(y_end, h), point(y_end, clear), retreat]
         return stack_poses(positions, [orientation] * 5)
+
+    def heuristic_values(self, context: SkillContext) -> dict[str, float]:
+        s = float(context.lean_sign)
+        room = s * (float(context.free_end_m) - float(context.free_start_m))
+        clearance = min(SWEEP_START_CLEARANCE_M, max(SWEEP_MIN_START_CLEARANCE_M, room - SWEEP_WRIST_ROOM_M))
+        start = float(context.free_start_m) + s * clearance
+        wall = -s * float(context.shelf_width_m) / 2
+        upright_edge = wall + s * float(context.stack_thickness_m)
+        target = upright_edge + s * (GRIPPER_HALF_THICKNESS_M - SWEEP_OVERTRAVEL_M)
+        return {
+            "y_m": start,
+            "h_m": SWEEP_HEIGHT_M,
+            "d_m": max(0.0, s * (start - target)),
+            "theta_deg": SWEEP_TILT_DEG,
+        }
+
+    def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
+        """Mean shelf-object tilt before and after, the worst after, and whether every shelf
+        object now stands within ``max_tilt_deg`` and inside the shelf (``shelf_upright``,
+        the cell success check's part for the shelf objects)."""
+        tilt_before, tilt_after = mean_shelf_tilt_deg(before), mean_shelf_tilt_deg(after)
+        shelf_objects = [obj for obj in after.objects if obj.role == "shelf"]
+        leaning = [obj.name for obj in shelf_objects if obj.tilt_deg() > limits.max_tilt_deg]
+        outside = [
+            obj.name
+            for obj in shelf_objects
+            if after.shelf.protrusion_m(obj.corners_in_world_m()) > limits.in_shelf_margin_m
+        ]
+        return {
+            "mean_tilt_before_deg": round(tilt_before, 2),
+            "mean_tilt_after_deg": round(tilt_after, 2),
+            "worst_tilt_deg": round(max((obj.tilt_deg() for obj in shelf_objects), default=0.0), 2),
+            "reduced_tilt": tilt_after < tilt_before,
+            "leaning": leaning,
+            "outside": outside,
+            "shelf_upright": not leaning and not outside,
+        }
+
+    def verify(self, checks: dict[str, Any], limits: PrimitiveLimits) -> tuple[bool, str]:
+        """Passes when every shelf object stands upright and inside (``shelf_upright``)."""
+        problems = [f"{name} leaning" for name in checks["leaning"]]
+        problems += [f"{name} outside" for name in checks["outside"]]
+        return bool(checks["shelf_upright"]), (
+            f"mean shelf tilt {checks['mean_tilt_before_deg']:.1f} -> {checks['mean_tilt_after_deg']:.1f} deg, "
+            f"worst {checks['worst_tilt_deg']:.1f} (max {limits.max_tilt_deg:g})"
+            + (f": {', '.join(problems)}" if problems else "")
+        )

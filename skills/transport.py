@@ -14,16 +14,21 @@ length after phase 1 and regenerates these poses with the same function. It rais
 high enough to turn it upright in free space, enters the shelf through its open front above
 the free slot, lowers, slides, opens the gripper and withdraws straight up, so it does not
 drag the item back out, and retreats in front of the shelf.
+
+Heuristic: insert over the middle of the free slot, upright, release just above the board,
+no slide. Checks: the item inside the shelf, upright, and let go (not between the fingers).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 
 from skills.context import GRASP_DEPTH_M, SkillContext
-from skills.primitive import KeyPoseBatch, KeyPoseSettings, Primitive, stack_poses, via
+from skills.parameter_spaces import ParameterSpec
+from skills.primitive import KeyPoseBatch, KeyPoseSettings, Primitive, PrimitiveLimits, stack_poses, via
 from skills.robot import GripperCommand
 from skills.rotations import (
     quaternion_about_axis,
@@ -31,6 +36,7 @@ from skills.rotations import (
     quaternion_multiply,
     rotate_vector,
 )
+from skills.scene import SceneState
 
 APPROACH_YAW_RAD = math.radians(20.0)  # approach yawed towards the shelf: wrist off its limit
 PREGRASP_DISTANCE_M = 0.05  # back along the approach axis before the grasp
@@ -42,6 +48,7 @@ ENTRY_CLEARANCE_M = 0.04  # item's lower end above its release height while ente
 WITHDRAW_M = 0.12  # straight up after release
 RETREAT_M = 0.10  # then back out in front of the shelf, so the next posture reset is short
 PHASE_2_FIRST_POSE = 5
+TRANSPORT_RELEASE_HEIGHT_M = 0.015  # the heuristic's release height of the item's lower end
 
 SIDE_GRASP_WXYZ = quaternion_from_matrix_constant([[0, 0, 1], [-1, 0, 0], [0, -1, 0]])
 """Gripper horizontal pointing along world -y, fingers closing vertically."""
@@ -51,6 +58,17 @@ class Transport(Primitive):
     """The transport primitive."""
 
     name = "transport"
+    parameters = (
+        ParameterSpec("y_m", -0.20, 0.20, "insertion offset along the shelf from its centre"),
+        ParameterSpec("h_m", 0.0, 0.30, "insertion height of the item's lower end above the board"),
+        ParameterSpec("d_m", -0.20, 0.20, "sliding distance along the shelf after insertion"),
+        ParameterSpec("theta_deg", -90.0, 90.0, "gripper rotation during insertion"),
+    )
+    verify_label = "item inside, <= {tilt:g} deg, released"
+    keeps_shelf_objects = False  # they get the demonstration's poses
+    item_goal = "place"  # into the free space, the demonstration's gap from the stack
+    item_must_end_inside = True
+    collection_prerequisites = ("push",)  # the grasp needs the push's overhang
     phase_2_first_pose = PHASE_2_FIRST_POSE
     free_motion_poses = 3
     parameter_free_poses = 7  # approach, pregrasp, grasp, close, lift, raise, turn: the item's pose only
@@ -173,6 +191,35 @@ class Transport(Primitive):
             upright,
         ]
         return stack_poses(positions, quaternions)
+
+    def heuristic_values(self, context: SkillContext) -> dict[str, float]:
+        slot_centre = (float(context.free_start_m) + float(context.free_end_m)) / 2
+        return {"y_m": slot_centre, "h_m": TRANSPORT_RELEASE_HEIGHT_M, "d_m": 0.0, "theta_deg": 0.0}
+
+    def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
+        """The item inside the shelf (within ``in_shelf_margin_m``), upright (within
+        ``max_tilt_deg``) and let go (the fingers open wider than its thickness)."""
+        item = after.object("item")
+        protrusion = after.shelf.protrusion_m(item.corners_in_world_m())
+        gripper = after.gripper
+        released = gripper is None or gripper.fingerpad_distance_m > item.size_m[2] + 0.01
+        return {
+            "item_in_shelf": protrusion <= limits.in_shelf_margin_m,
+            "item_tilt_deg": round(item.tilt_deg(), 2),
+            "item_upright": item.tilt_deg() <= limits.max_tilt_deg,
+            "released": released,
+            "stowed": protrusion <= limits.in_shelf_margin_m
+            and item.tilt_deg() <= limits.max_tilt_deg
+            and released,
+        }
+
+    def verify(self, checks: dict[str, Any], limits: PrimitiveLimits) -> tuple[bool, str]:
+        """Passes when the item is stowed: inside, upright and released (``stowed``)."""
+        inside = "inside" if checks["item_in_shelf"] else "NOT inside"
+        released = "released" if checks["released"] else "NOT released"
+        return bool(checks["stowed"]), (
+            f"item {inside}, tilt {checks['item_tilt_deg']:.1f} deg (max {limits.max_tilt_deg:g}), {released}"
+        )
 
 
 def _inverse(quaternion: torch.Tensor) -> torch.Tensor:

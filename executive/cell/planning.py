@@ -26,7 +26,7 @@ from typing import Any
 import torch
 
 from executive.backends.session import UnsupportedCellError
-from executive.cell.skills import PRIMITIVES, CellSkills
+from executive.cell.skills import CellSkills
 from executive.config.loading import CHECKPOINT_DIR, LoadedCell
 from models.dynamics.training import load_model
 from models.planning.costs import PlanningProblem, goal_error_mm
@@ -38,6 +38,7 @@ from skills.context import SkillContext
 from skills.goals import Demonstration, SkillGoal, goals_for
 from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
+from skills.registry import primitive
 from skills.scene import SceneState
 
 
@@ -129,9 +130,10 @@ class SkillPlanner:
         particles = particles_per_object(self.models[skill])
         goal = goals_for(self.demonstration, skill, scene)
         planning = planning_scene(scene, particles)
-        particles_goal = goal_particles(planning, goal, item_inside=skill == "transport")
+        chosen = primitive(skill)
+        particles_goal = goal_particles(planning, goal, item_inside=chosen.item_must_end_inside)
         problem = PlanningProblem(
-            primitive=PRIMITIVES[skill],
+            primitive=chosen,
             context=self.skills.context(scene),
             space=self.skills.space(skill),
             scene=planning,
@@ -187,7 +189,7 @@ class SkillPlanner:
         if model is None:
             return None
         planning = planning_scene(scene, particles_per_object(model))
-        goal = goal_particles(planning, parts.goal, item_inside=skill == "transport")
+        goal = goal_particles(planning, parts.goal, item_inside=parts.problem.primitive.item_must_end_inside)
         problem = dataclasses.replace(parts.problem, scene=planning, goal=goal)
         config = settings or self.cell.config.planner
         return SecondOpinion(model=model, problem=problem, margin=trust_margin_m2(model, config.trust_margin))

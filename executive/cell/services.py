@@ -10,13 +10,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from executive.cell.skills import PRIMITIVES, CellSkills
+from executive.cell.skills import CellSkills
 from executive.config.loading import LoadedCell
 from executive.success_check import SuccessReport, check_success
 from executive.tree.records import PlannedParameters, SkillRequest
 from skills.execution import SkillExecution
 from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
+from skills.registry import primitive
 from skills.robot import Robot, RobotState
 from skills.scene import SceneState
 
@@ -100,7 +101,7 @@ class CellServices:
     def execution(self, request: SkillRequest, parameters: dict[str, float]) -> SkillExecution:
         return SkillExecution(
             self.robot,
-            PRIMITIVES[request.skill],
+            primitive(request.skill),
             ParameterSpace.from_bounds(request.skill, request.bounds_dict()),
             parameters,
             perceive=self._perceive,

@@ -3,8 +3,9 @@
 :class:`CellSkills` binds a cell's config to a robot and a scene source (the simulated cell
 here; a zenoh robot and vision later). It owns the cell's parameter spaces, builds each
 decision's :class:`~skills.context.SkillContext` from the perceived scene, runs a primitive
-to the end and measures what the primitive was for: the shelf objects' tilt for sweep, the
-item's overhang for push, the item released inside the shelf and upright for transport.
+to the end and measures what the primitive was for (``Primitive.checks``, e.g. the shelf
+objects' tilt for sweep, the item's overhang for push, the item released inside the shelf
+and upright for transport) against the cell's thresholds (``CellConfig.primitive_limits``).
 """
 
 from __future__ import annotations
@@ -13,21 +14,14 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from executive.config.loading import LoadedCell
-from skills.context import REQUIRED_OVERHANG_M, SkillContext, context_from_scene
+from skills.context import SkillContext, context_from_scene
 from skills.execution import ExecutionState, SkillExecution
 from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
-from skills.primitive import Primitive
-from skills.push import Push
+from skills.registry import primitive
 from skills.robot import KeyPose, Robot
 from skills.scene import SceneState
-from skills.sweep import Sweep
-from skills.transport import Transport
-
-PRIMITIVES: dict[str, Primitive] = {"sweep": Sweep(), "push": Push(), "transport": Transport()}
 
 
 @dataclass
@@ -61,12 +55,6 @@ class StepOutcome:
     checks: dict[str, Any] = field(default_factory=dict)
 
 
-def mean_shelf_tilt_deg(scene: SceneState) -> float:
-    """Mean tilt of the shelf objects (deg)."""
-    tilts = [obj.tilt_deg() for obj in scene.objects if obj.role == "shelf"]
-    return float(np.mean(tilts)) if tilts else 0.0
-
-
 class CellSkills:
     """The primitives of one cell, bound to a robot and a scene source.
 
@@ -82,7 +70,8 @@ class CellSkills:
         self.perceive = perceive
         config = cell.config
         self.steps = {step.skill: step for step in config.skills}
-        self.table_edge_y_m = config.table.center_xy_in_world_m[1] + config.table.size_m[1] / 2
+        self.limits = config.primitive_limits()
+        self.table_edge_y_m = self.limits.table_edge_y_m
 
     def space(self, skill: str) -> ParameterSpace:
         """The skill's parameter space in this cell."""
@@ -107,7 +96,7 @@ class CellSkills:
         """
         return SkillExecution(
             self.robot,
-            PRIMITIVES[skill],
+            primitive(skill),
             self.space(skill),
             parameters,
             perceive=self.perceive,
@@ -147,55 +136,9 @@ class CellSkills:
         return outcome
 
     def checks(self, skill: str, before: SceneState, after: SceneState) -> dict[str, Any]:
-        """What the skill was for, measured on the scenes before and after it.
-
-        sweep: mean shelf-object tilt before and after, the worst after, and whether every
-        shelf object now stands within the cell's ``max_tilt_deg`` and inside the shelf
-        (``shelf_upright``, the cell success check's part for the shelf objects); push: the item's overhang past the
-        table edge and whether it reaches the grasp's need; transport: the item inside the
-        shelf, upright, and let go (not between the fingers).
-        """
-        success = self.cell.config.success
-        if skill == "sweep":
-            tilt_before, tilt_after = mean_shelf_tilt_deg(before), mean_shelf_tilt_deg(after)
-            shelf_objects = [obj for obj in after.objects if obj.role == "shelf"]
-            leaning = [obj.name for obj in shelf_objects if obj.tilt_deg() > success.max_tilt_deg]
-            outside = [
-                obj.name
-                for obj in shelf_objects
-                if after.shelf.protrusion_m(obj.corners_in_world_m()) > success.in_shelf_margin_m
-            ]
-            return {
-                "mean_tilt_before_deg": round(tilt_before, 2),
-                "mean_tilt_after_deg": round(tilt_after, 2),
-                "worst_tilt_deg": round(max((obj.tilt_deg() for obj in shelf_objects), default=0.0), 2),
-                "reduced_tilt": tilt_after < tilt_before,
-                "leaning": leaning,
-                "outside": outside,
-                "shelf_upright": not leaning and not outside,
-            }
-        item = after.object("item")
-        if skill == "push":
-            overhang = self.item_overhang_m(after)
-            return {
-                "overhang_m": round(overhang, 4),
-                "required_overhang_m": REQUIRED_OVERHANG_M,
-                "graspable": overhang >= REQUIRED_OVERHANG_M,
-            }
-        protrusion = after.shelf.protrusion_m(item.corners_in_world_m())
-        gripper = after.gripper
-        released = gripper is None or gripper.fingerpad_distance_m > item.size_m[2] + 0.01
-        return {
-            "item_in_shelf": protrusion <= success.in_shelf_margin_m,
-            "item_tilt_deg": round(item.tilt_deg(), 2),
-            "item_upright": item.tilt_deg() <= success.max_tilt_deg,
-            "released": released,
-            "stowed": protrusion <= success.in_shelf_margin_m
-            and item.tilt_deg() <= success.max_tilt_deg
-            and released,
-        }
-
-    def item_overhang_m(self, scene: SceneState) -> float:
-        """How far the item's furthest point lies past the table edge (negative: inside)."""
-        corners = scene.object("item").corners_in_world_m()
-        return float(corners[:, 1].max() - self.table_edge_y_m)
+        """What the skill was for, measured on the scenes before and after it
+        (``Primitive.checks`` against the cell's thresholds, e.g. sweep: whether every shelf
+        object now stands within ``max_tilt_deg`` and inside the shelf; push: whether the
+        item overhangs the table edge enough to grasp; transport: the item inside the shelf,
+        upright, and let go)."""
+        return primitive(skill).checks(before, after, self.limits)

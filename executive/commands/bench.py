@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         from executive.cell.report import write_json_atomically
 
-        write_json_atomically(args.json, {"skills": list(chain) if chain else None, "rows": table})
+        trials = [dataclasses.asdict(result) for result in results]  # per (cell, method, seed)
+        write_json_atomically(args.json, {"skills": list(chain) if chain else None, "rows": table, "trials": trials})
         print(f"written to {args.json}")
     return EXIT_SUCCESS

@@ -10,13 +10,15 @@ from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, non_negative
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from skills.registry import skill_names
+
     parser = subparsers.add_parser(
         "collect", help="collect dynamics data (random cells and skill parameters)"
     )
     parser.add_argument(
         "--cell", type=Path, default=Path("cell_configs/collection.yaml"), help="a collection cell"
     )
-    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--skill", required=True, choices=skill_names())
     parser.add_argument("--episodes", type=positive_int, default=300)
     parser.add_argument("--workers", type=positive_int, default=2)
     parser.add_argument("--seed", type=non_negative_int, default=0)

@@ -16,6 +16,8 @@ from executive.commands.common import (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from skills.registry import skill_names
+
     demo = subparsers.add_parser("demo", help="record demonstrations")
     demo_commands = demo.add_subparsers(dest="demo_command", required=True)
     record = demo_commands.add_parser(
@@ -23,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     record.add_argument("cell", type=Path)
     record.add_argument("--seed", type=non_negative_int, help="scene seed (default: the cell's)")
-    for name in ("sweep", "push", "transport"):
+    for name in skill_names():
         record.add_argument(f"--{name}", metavar="NAME=VALUE,...", help=f"{name} parameters (physical units)")
     record.add_argument("--out", type=Path, required=True, help="demonstration file (.yaml)")
     record.set_defaults(handler=run)
@@ -33,16 +35,16 @@ def run(args: argparse.Namespace) -> int:
     from executive.config.demonstrations import write_demonstration
     from executive.demonstration_recording import RecordingError, record_demonstration
     from skills.parameter_spaces import ParameterError, ParameterSpace
+    from skills.registry import skill_names
 
     cell = load_supported_cell(args.cell)
     if cell is None:
         return EXIT_BAD_INPUT
     steps = {step.skill: step for step in cell.config.skills}
-    chosen = [name for name in ("sweep", "push", "transport") if getattr(args, name) is not None]
+    chosen = [name for name in skill_names() if getattr(args, name, None) is not None]
     if not chosen:
-        print(
-            "error: give the parameters of at least one skill (--sweep, --push, --transport)", file=sys.stderr
-        )
+        flags = ", ".join(f"--{name}" for name in skill_names())
+        print(f"error: give the parameters of at least one skill ({flags})", file=sys.stderr)
         return EXIT_BAD_INPUT
     parameters = {}
     for name in chosen:

@@ -13,8 +13,10 @@ DEFAULT_CHECKPOINT_DIR = CHECKPOINT_DIR
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from skills.registry import skill_names
+
     parser = subparsers.add_parser("eval-dynamics", help="Table 1: rollout errors of dynamics models")
-    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--skill", required=True, choices=skill_names())
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--split", default="test", choices=["test", "validation", "train", "all"])
     parser.add_argument("--models", default="ours,robocraft,object", help="shipped checkpoints by name")

@@ -17,9 +17,11 @@ from executive.commands.common import (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from skills.registry import skill_names
+
     parser = subparsers.add_parser("skill", help="run one primitive and show its key poses and effect")
     parser.add_argument("cell", type=Path, metavar="CELL.yaml")
-    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--skill", required=True, choices=skill_names())
     chosen = parser.add_mutually_exclusive_group(required=True)
     chosen.add_argument("--params", help="physical parameters, e.g. x_m=0,y_m=-0.15,d_m=0.08")
     chosen.add_argument("--heuristic", action="store_true", help="heuristic parameters")

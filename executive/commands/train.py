@@ -10,8 +10,10 @@ from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, non_negative
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from skills.registry import skill_names
+
     parser = subparsers.add_parser("train", help="train a dynamics model on a collected dataset")
-    parser.add_argument("--skill", required=True, choices=["sweep", "push", "transport"])
+    parser.add_argument("--skill", required=True, choices=skill_names())
     parser.add_argument("--model", required=True, choices=["ours", "robocraft", "object"])
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument(

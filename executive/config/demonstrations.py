@@ -33,8 +33,9 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from executive.config.schema import SkillName
 from skills.goals import Demonstration, Keyframe, KeyframeObject
-from skills.parameter_spaces import SKILL_NAMES
+from skills.registry import skill_names
 
 FORMAT = "stowing-demonstration/1"
 DEMOS_DIR = Path(__file__).resolve().parents[2] / "cell_configs" / "demos"
@@ -76,7 +77,7 @@ class _StartModel(_Strict):
 
 
 class _KeyframeModel(_Strict):
-    after_skill: Literal["sweep", "push", "transport"]
+    after_skill: SkillName
     objects: list[_ObjectModel] = Field(min_length=1)
 
 
@@ -88,7 +89,7 @@ class _DemonstrationModel(_Strict):
     shelf_width_m: Annotated[float, Field(gt=0.05, lt=2)]
     lean_sign: Literal[1.0, -1.0]
     command: str
-    skills: list[Literal["sweep", "push", "transport"]] = Field(min_length=1)
+    skills: list[SkillName] = Field(min_length=1)
     parameters: dict[str, dict[str, FiniteFloat]]
     start: _StartModel
     keyframes: list[_KeyframeModel]
@@ -102,12 +103,10 @@ class _DemonstrationModel(_Strict):
             raise ValueError(
                 f"parameters must name exactly the skills {self.skills}, got {sorted(self.parameters)}"
             )
-        if (
-            len(set(self.skills)) != len(self.skills)
-            or [s for s in SKILL_NAMES if s in self.skills] != self.skills
-        ):
+        known = skill_names()
+        if len(set(self.skills)) != len(self.skills) or [s for s in known if s in self.skills] != self.skills:
             raise ValueError(
-                f"skills must be distinct and in the order sweep, push, transport (got {self.skills})"
+                f"skills must be distinct and in the order {', '.join(known)} (got {self.skills})"
             )
         names = [obj.name for obj in self.start.objects]
         for frame in self.keyframes:

@@ -13,7 +13,7 @@ Cross-field rules that need the object catalog (deformable items, the free slot)
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import (
     AfterValidator,
@@ -27,7 +27,8 @@ from pydantic import (
     model_validator,
 )
 
-from skills.parameter_spaces import PARAMETER_SPECS, SKILL_NAMES
+if TYPE_CHECKING:
+    from skills.primitive import PrimitiveLimits
 
 SHELF_WIDTH_MIN_M = 0.18
 SHELF_WIDTH_MAX_M = 0.35
@@ -45,6 +46,20 @@ class StrictModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
+
+def _registered_skill(value: str) -> str:
+    # Looked up at validation time, so a primitive registered at run time is accepted; the
+    # registry imports the primitives (torch), so not at import time either.
+    from skills.registry import skill_names
+
+    known = skill_names()
+    if value not in known:
+        raise ValueError(f"must be one of the registered skills {', '.join(known)} (got {value!r})")
+    return value
+
+
+SkillName = Annotated[str, AfterValidator(_registered_skill)]
+"""A registered skill's name (:mod:`skills.registry`)."""
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
@@ -339,7 +354,7 @@ class PlannerOverrides(StrictModel):
 class SkillFallback(StrictModel):
     """A fallback that runs a skill step (e.g. sweep again before transport again)."""
 
-    skill: Literal["sweep", "push", "transport"]
+    skill: SkillName
     bounds: dict[str, tuple[FiniteFloat, FiniteFloat]] | None = None  # parameter bound overrides
     planner: PlannerOverrides | None = None
 
@@ -363,7 +378,7 @@ Fallback = Annotated[
 class SkillStep(StrictModel):
     """One step of the skill sequence with its parameter bounds and recovery."""
 
-    skill: Literal["sweep", "push", "transport"]
+    skill: SkillName
     bounds: dict[str, tuple[FiniteFloat, FiniteFloat]]  # parameter name -> (min, max), in its unit
     max_duration_s: Annotated[float, Field(gt=0, le=120)]  # T_skl: execution time limit, s
     retry: Annotated[int, Field(ge=0, le=10)] = 0  # extra attempts, each re-perceived and re-planned
@@ -380,7 +395,9 @@ class SkillStep(StrictModel):
 
 
 def _check_bounds(skill: str, bounds: dict[str, tuple[float, float]], *, require_all: bool) -> None:
-    specs = {spec.name: spec for spec in PARAMETER_SPECS[skill]}
+    from skills.registry import parameter_specs
+
+    specs = {spec.name: spec for spec in parameter_specs(skill)}
     unknown = sorted(set(bounds) - set(specs))
     if unknown:
         raise ValueError(f"unknown {skill} parameter(s) {unknown}; expected {sorted(specs)}")
@@ -409,7 +426,7 @@ class ModelConfig(StrictModel):
     """Which learned dynamics model plans each skill (the dynamics issue ships them)."""
 
     kind: Literal["ours", "robocraft", "object"] = "ours"
-    checkpoints: dict[Literal["sweep", "push", "transport"], str] = {}  # skill -> checkpoint path
+    checkpoints: dict[SkillName, str] = {}  # skill -> checkpoint path
     # torch.compile each model's message passing: plans 1.1-1.7x faster after a one-time
     # compile per model on its first plans (5-30 s; less with a warm inductor cache).
     compile: bool = False
@@ -491,10 +508,24 @@ class CellConfig(StrictModel):
         names = [step.skill for step in value]
         if len(set(names)) != len(names):
             raise ValueError(f"each skill may appear once (got {names})")
-        order = [SKILL_NAMES.index(name) for name in names]
+        from skills.registry import skill_names
+
+        known = skill_names()
+        order = [known.index(name) for name in names]
         if order != sorted(order):
-            raise ValueError(f"skills must keep the order sweep, push, transport (got {names})")
+            raise ValueError(f"skills must keep the order {', '.join(known)} (got {names})")
         return value
+
+    def primitive_limits(self) -> PrimitiveLimits:
+        """The thresholds a primitive's checks and verdict read: ``success`` and the table edge."""
+        from skills.primitive import PrimitiveLimits
+
+        table = self.table
+        return PrimitiveLimits(
+            max_tilt_deg=self.success.max_tilt_deg,
+            in_shelf_margin_m=self.success.in_shelf_margin_m,
+            table_edge_y_m=table.center_xy_in_world_m[1] + table.size_m[1] / 2,
+        )
 
     @model_validator(mode="after")
     def _collection_counts(self) -> CellConfig:

@@ -41,6 +41,8 @@ from executive.tree.cell_leaves import (
 )
 from executive.tree.records import PlanBudget, SkillRequest
 from executive.tree.skill_leaves import ExecuteSkill, PerceiveScene, PlanSkill, VerifySkill
+from skills.primitive import PrimitiveLimits
+from skills.registry import primitive
 
 Mode = Literal["planned", "heuristic"]
 Recovery = Literal["cell", "none"]  # the cell file's retries and fallbacks, or none at all
@@ -74,18 +76,11 @@ def _request(
     )
 
 
-VERIFY_THRESHOLDS = {
-    "sweep": "shelf objects upright, <= {tilt:g} deg, inside",
-    "push": "item graspable",
-    "transport": "item inside, <= {tilt:g} deg, released",
-}
-
-
 def _attempt_leaves(
-    owner: str, request: SkillRequest, max_tilt_deg: float, prefix: str, *, gate: bool = True
+    owner: str, request: SkillRequest, limits: PrimitiveLimits, prefix: str, *, gate: bool = True
 ) -> list:
     skill = request.skill
-    threshold = VERIFY_THRESHOLDS[skill].format(tilt=max_tilt_deg)
+    threshold = primitive(skill).verify_label.format(tilt=limits.max_tilt_deg)
     return [
         PerceiveScene(f"{prefix}perceive", owner),
         PlanSkill(f"{prefix}plan {skill} [{request.source}]", owner, request),
@@ -94,7 +89,7 @@ def _attempt_leaves(
             f"{prefix}verify {skill} ({threshold}{'' if gate else '; recorded only'})",
             owner,
             skill,
-            max_tilt_deg,
+            limits,
             gate=gate,
         ),
     ]
@@ -104,7 +99,7 @@ def _fallback(
     config: CellConfig, step: SkillStep, fallback, index: int, mode: Mode, default: SkillRequest
 ) -> py_trees.behaviour.Behaviour:
     owner = step.skill
-    max_tilt_deg = config.success.max_tilt_deg
+    limits = config.primitive_limits()
     base = _budget(config.planner)
     name = f"{owner} fallback {index}"
     if fallback == "operator":
@@ -132,7 +127,7 @@ def _fallback(
             memory=True,
             children=[
                 BeginAttempt(f"{name}: begin", owner, fallback),
-                *_attempt_leaves(owner, request, max_tilt_deg, f"{owner} fb{index}: "),
+                *_attempt_leaves(owner, request, limits, f"{owner} fb{index}: "),
             ],
         )
     assert isinstance(fallback, SkillFallback)
@@ -142,11 +137,11 @@ def _fallback(
     source = "heuristic" if mode == "heuristic" else "planner"
     children = [BeginAttempt(f"{name}: begin", owner, fallback.skill)]
     children += _attempt_leaves(
-        owner, _request(other, source, budget, fallback.bounds), max_tilt_deg, f"{owner} fb{index}: "
+        owner, _request(other, source, budget, fallback.bounds), limits, f"{owner} fb{index}: "
     )
     if fallback.skill != owner:
         # "sweep, then transport again": the other skill, then this step's own attempt.
-        children += _attempt_leaves(owner, default, max_tilt_deg, f"{owner} fb{index} again: ")
+        children += _attempt_leaves(owner, default, limits, f"{owner} fb{index} again: ")
     label = fallback.skill if fallback.skill == owner else f"{fallback.skill}, then {owner} again"
     return py_trees.composites.Sequence(f"{name}: {label}", memory=True, children=children)
 
@@ -165,7 +160,7 @@ def compile_step(
         children=[
             BeginAttempt(f"{owner} begin", owner),
             *_attempt_leaves(
-                owner, default, config.success.max_tilt_deg, f"{owner}: ", gate=recovery == "cell"
+                owner, default, config.primitive_limits(), f"{owner}: ", gate=recovery == "cell"
             ),
         ],
     )

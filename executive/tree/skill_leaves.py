@@ -19,6 +19,8 @@ from executive.tree.leaf import CellLeaf
 from executive.tree.records import ExecutionResult, PlannedParameters, SkillRequest, Verification
 from skills.execution import ExecutionState
 from skills.parameter_spaces import ParameterError
+from skills.primitive import PrimitiveLimits
+from skills.registry import primitive
 
 PLAN_SEED_STRIDE = 1000  # attempt k of a step plans with seed run_seed + k * this
 WALL_TIMEOUT_FACTOR = 3.0  # wall-clock watchdog: this many times T_skl plus ...
@@ -305,24 +307,25 @@ class ExecuteSkill(CellLeaf):
 class VerifySkill(CellLeaf):
     """Checks that the skill did what it was for, against the cell's thresholds.
 
-    sweep: every shelf object within ``max_tilt_deg`` of upright and inside the shelf (the
-    cell success check's part for them; an object leaning over a wall top is not inside);
-    push: the item overhangs the table
-    edge enough to grasp; transport: the item inside the shelf (within ``in_shelf_margin_m``),
-    within ``max_tilt_deg`` of upright and released. Writes ``/steps/<step>/verification``;
-    for the step's own skill a pass marks the step succeeded.
+    The skill's primitive measures (``Primitive.checks``, through the services) and judges
+    (``Primitive.verify``), e.g. sweep: every shelf object within ``max_tilt_deg`` of upright
+    and inside the shelf (the cell success check's part for them; an object leaning over a
+    wall top is not inside); push: the item overhangs the table edge enough to grasp;
+    transport: the item inside the shelf (within ``in_shelf_margin_m``), within
+    ``max_tilt_deg`` of upright and released. Writes ``/steps/<step>/verification``; for the
+    step's own skill a pass marks the step succeeded.
 
     Args:
         name: Node name.
         step: The configured step it belongs to.
         skill: The skill to verify.
-        max_tilt_deg: The cell's ``success.max_tilt_deg``.
+        limits: The cell's thresholds (``CellConfig.primitive_limits``).
         gate: A failed check fails the leaf (the cell's recovery takes over). False (the
             paper's protocol): the failure is recorded (the step counts as failed) and the
             chain goes on.
     """
 
-    def __init__(self, name: str, step: str, skill: str, max_tilt_deg: float, *, gate: bool = True):
+    def __init__(self, name: str, step: str, skill: str, limits: PrimitiveLimits, *, gate: bool = True):
         super().__init__(
             name,
             step,
@@ -330,7 +333,7 @@ class VerifySkill(CellLeaf):
             writes=(keys.STEP_VERIFICATION.of(step),),
         )
         self.skill = skill
-        self.max_tilt_deg = max_tilt_deg
+        self.limits = limits
         self.gate = gate
 
     def update(self) -> Status:
@@ -370,20 +373,4 @@ class VerifySkill(CellLeaf):
         return Status.SUCCESS
 
     def _judge(self, checks: dict[str, Any], execution: ExecutionResult) -> tuple[bool, str]:
-        if self.skill == "sweep":
-            problems = [f"{name} leaning" for name in checks["leaning"]]
-            problems += [f"{name} outside" for name in checks["outside"]]
-            return bool(checks["shelf_upright"]), (
-                f"mean shelf tilt {checks['mean_tilt_before_deg']:.1f} -> {checks['mean_tilt_after_deg']:.1f} deg, "
-                f"worst {checks['worst_tilt_deg']:.1f} (max {self.max_tilt_deg:g})"
-                + (f": {', '.join(problems)}" if problems else "")
-            )
-        if self.skill == "push":
-            return bool(checks["graspable"]), (
-                f"overhang {checks['overhang_m'] * 1000:.0f} mm (needs {checks['required_overhang_m'] * 1000:.0f})"
-            )
-        inside = "inside" if checks["item_in_shelf"] else "NOT inside"
-        released = "released" if checks["released"] else "NOT released"
-        return bool(checks["stowed"]), (
-            f"item {inside}, tilt {checks['item_tilt_deg']:.1f} deg (max {self.max_tilt_deg:g}), {released}"
-        )
+        return primitive(self.skill).verify(checks, self.limits)

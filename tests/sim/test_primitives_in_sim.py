@@ -11,7 +11,7 @@ import pytest
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
 from executive.config.loading import load_cell
-from executive.skill_runner import CellSkills
+from executive.cell.skills import CellSkills
 from skills.context import REQUIRED_OVERHANG_M
 from skills.execution import ExecutionState
 

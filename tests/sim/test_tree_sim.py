@@ -9,7 +9,7 @@ import json
 import pytest
 
 from executive.config.loading import load_cell
-from executive.tree.runner import RunOptions, run_tree_trials
+from executive.cell.run import RunOptions, run_tree_trials
 from tests.cli_helpers import ROOT, run_executive
 from tests.sim.test_run_command import REPORT_KEYS, STEP_KEYS
 

@@ -7,10 +7,12 @@ import pytest
 import torch
 
 from executive.config.loading import load_cell
-from executive.cell.skills import PRIMITIVES
+from skills import registry
 from skills.context import SkillContext
 from skills.parameter_spaces import ParameterError, ParameterSpace
 from skills.rotations import quaternion_about_axis, quaternion_multiply, rotate_vector
+
+PRIMITIVES = {name: registry.primitive(name) for name in registry.skill_names()}
 
 CELL = load_cell("cell_configs/shelf_035.yaml")
 SPACES = {step.skill: ParameterSpace.from_bounds(step.skill, step.bounds) for step in CELL.config.skills}
