@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from executive.backends.sim.cell import SimCell
-from executive.config.loading import load_cell
 from executive.config.demonstrations import DEMOS_DIR, load_demonstration
+from executive.config.loading import load_cell
 from skills.goals import goals_for
 from skills.scene import ObjectState, quaternion_to_matrix
 

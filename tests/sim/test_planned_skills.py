@@ -17,10 +17,9 @@ import torch
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
 from executive.cell.control_benchmark import demonstration_for
-from executive.config.loading import load_cell
-from executive.cell.planning import load_planner_parts
-from executive.cell.planning import SkillPlanner
+from executive.cell.planning import SkillPlanner, load_planner_parts
 from executive.cell.skills import CellSkills
+from executive.config.loading import load_cell
 from executive.success_check import check_success
 
 SEEDS = list(range(100, 110))  # not the demonstration's seed 0

@@ -14,9 +14,9 @@ import torch
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
 from executive.cell.control_benchmark import demonstration_for
-from executive.config.loading import load_cell
 from executive.cell.planning import SkillPlanner, default_checkpoint
 from executive.cell.skills import CellSkills
+from executive.config.loading import load_cell
 from models.dynamics.training import load_planning_model
 from models.planning.costs import candidate_costs
 

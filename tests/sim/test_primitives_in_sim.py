@@ -10,8 +10,8 @@ import pytest
 
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.robot import SimRobot
-from executive.config.loading import load_cell
 from executive.cell.skills import CellSkills
+from executive.config.loading import load_cell
 from skills.context import REQUIRED_OVERHANG_M
 from skills.execution import ExecutionState
 

@@ -8,8 +8,8 @@ import json
 
 import pytest
 
-from executive.config.loading import load_cell
 from executive.cell.run import RunOptions, run_tree_trials
+from executive.config.loading import load_cell
 from tests.cli_helpers import ROOT, run_executive
 from tests.sim.test_run_command import REPORT_KEYS, STEP_KEYS
 

@@ -5,7 +5,12 @@ import copy
 import pytest
 import yaml
 
-from executive.config.demonstrations import DEMOS_DIR, DemonstrationError, load_demonstration, parse_demonstration
+from executive.config.demonstrations import (
+    DEMOS_DIR,
+    DemonstrationError,
+    load_demonstration,
+    parse_demonstration,
+)
 
 SHIPPED = sorted(DEMOS_DIR.glob("*.yaml"))
 

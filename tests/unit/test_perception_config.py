@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from executive.config.loading import ConfigError, load_cell
 from executive.config.geometry import camera_model
+from executive.config.loading import ConfigError, load_cell
 
 with open("cell_configs/shelf_035.yaml") as stream:
     BASE = yaml.safe_load(stream)

@@ -12,10 +12,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from executive.backends.session import ManifestEntry
 from executive.backends.sim.cell import SimCell
 from executive.backends.sim.rendered_camera import SimRenderedCamera
 from executive.backends.sim.robot import SimRobot
-from executive.backends.session import ManifestEntry
 from executive.config.loading import LoadedCell
 from skills.scene import SceneState
 
