@@ -65,7 +65,7 @@ from models.planning.batched_rollout import gripper_layouts_for, rollout_candida
 from models.planning.optimisers import OPTIMISERS, Budget  # noqa: E402
 from models.planning.planner import plan  # noqa: E402
 from models.planning.rollout_pool import RolloutPool  # noqa: E402
-from skills.rotations import rotate_vector  # noqa: E402
+from skills.geometry.batched_rotations import rotate_vector  # noqa: E402
 
 
 def baseline_candidates_per_s(model, problem, count: int) -> float:

@@ -28,7 +28,8 @@ import numpy as np
 
 from perception.camera_model import PinholeCamera
 from perception.faces import face_corners_in_object_m, face_size_m
-from skills.scene import ShelfGeometry, matrix_to_quaternion, rotation_about
+from skills.geometry.rotations import matrix_to_quaternion, rotation_about
+from skills.scene import ShelfGeometry
 
 MAX_SIZE_RATIO = 1.25  # a lifted face more than this much bigger or smaller than known is rejected
 

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 from skills.scene import SceneState, lean_sign_of
 
@@ -62,18 +64,24 @@ class SkillContext:
 
     def shelf_to_world(self, points_in_shelf_m: torch.Tensor) -> torch.Tensor:
         """Shelf-frame points (..., 3) to world frame."""
+        import torch
+
         c, s = torch.cos(self.shelf_yaw_rad), torch.sin(self.shelf_yaw_rad)
         x, y, z = points_in_shelf_m.unbind(-1)
         return torch.stack([c * x - s * y, s * x + c * y, z], dim=-1) + self.shelf_origin_in_world_m
 
     def with_hang_length(self, hang_length_m: float) -> SkillContext:
         """A copy with a measured hang length (after the grasp)."""
+        import torch
+
         values = dict(self.__dict__)
         values["hang_length_m"] = torch.tensor(float(hang_length_m), dtype=torch.float64)
         return SkillContext(**values)
 
 
 def _scalar(value: float) -> torch.Tensor:
+    import torch
+
     return torch.tensor(float(value), dtype=torch.float64)
 
 
@@ -85,6 +93,8 @@ def context_from_scene(scene: SceneState, *, table_top_m: float, table_edge_y_m:
         table_top_m: Height of the table top (fixed cell geometry).
         table_edge_y_m: World y of the table edge the item lies at.
     """
+    import torch
+
     shelf = scene.shelf
     shelf_objects = [obj for obj in scene.objects if obj.role == "shelf"]
     item = next(obj for obj in scene.objects if obj.role == "item")

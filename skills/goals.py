@@ -41,16 +41,9 @@ from typing import Literal
 
 import numpy as np
 
+from skills.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix, rotation_about
 from skills.registry import primitive
-from skills.scene import (
-    ObjectState,
-    SceneState,
-    ShelfGeometry,
-    lean_sign_of,
-    matrix_to_quaternion,
-    quaternion_to_matrix,
-    rotation_about,
-)
+from skills.scene import ObjectState, SceneState, ShelfGeometry, lean_sign_of
 
 _MIRROR = np.diag([1.0, -1.0, 1.0])
 

@@ -19,25 +19,43 @@ axis (the fingers' closing axis) along world +y.
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 from skills.context import SkillContext
+from skills.geometry.batched_rotations import (
+    quaternion_about_axis,
+    quaternion_from_matrix_constant,
+    quaternion_multiply,
+)
 from skills.parameter_spaces import ParameterSpec
 from skills.robot import GripperCommand, KeyPose, KeyPoseSettings, MotionGoal
-from skills.rotations import quaternion_about_axis, quaternion_from_matrix_constant, quaternion_multiply
 from skills.scene import SceneState
 
-DOWN_WXYZ = quaternion_from_matrix_constant([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
-"""Gripper pointing down, fingers closing along world y (the arm's home orientation)."""
 
-DOWN_FINGERS_ALONG_X_WXYZ = quaternion_multiply(
-    quaternion_about_axis("z", torch.tensor(torch.pi / 2, dtype=torch.float64)), DOWN_WXYZ
-)
-"""Gripper pointing down, fingers closing along world x."""
+@functools.cache
+def down_wxyz() -> torch.Tensor:
+    """Gripper pointing down, fingers closing along world y (the arm's home orientation), (4,).
+
+    NB: functions, not module constants, so that importing a primitive (the CLI, the cell
+    schema) does not import torch; each is computed once.
+    """
+    return quaternion_from_matrix_constant([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
+
+
+@functools.cache
+def down_fingers_along_x_wxyz() -> torch.Tensor:
+    """Gripper pointing down, fingers closing along world x, (4,)."""
+    import torch
+
+    return quaternion_multiply(
+        quaternion_about_axis("z", torch.tensor(torch.pi / 2, dtype=torch.float64)), down_wxyz()
+    )
 
 
 def via(label: str, gripper: GripperCommand, **settings: float | bool) -> KeyPoseSettings:
@@ -193,6 +211,8 @@ class Primitive(ABC):
             first: Index of the first key pose to include.
             stop: One past the last key pose to include (all when None).
         """
+        import torch
+
         vector = torch.tensor([[parameters[name] for name in names]], dtype=torch.float64)
         batch = self.key_poses(context, vector)
         poses = []
@@ -211,6 +231,8 @@ class Primitive(ABC):
 
 def stack_poses(positions: list[torch.Tensor], quaternions: list[torch.Tensor]) -> KeyPoseBatch:
     """Stacks per-pose tensors (B, 3) and (B, 4) (or broadcastable) into a batch."""
+    import torch
+
     batch = max(p.shape[0] for p in positions)
     return KeyPoseBatch(
         positions_in_world_m=torch.stack([p.expand(batch, 3) for p in positions], dim=1),

@@ -16,24 +16,25 @@ item's overhang past the table edge and whether it reaches the grasp's need.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 from skills.context import REQUIRED_OVERHANG_M, SkillContext
+from skills.geometry.batched_rotations import quaternion_about_axis, quaternion_multiply
 from skills.parameter_spaces import ParameterSpec
 from skills.primitive import (
-    DOWN_FINGERS_ALONG_X_WXYZ,
     KeyPoseBatch,
     KeyPoseSettings,
     Primitive,
     PrimitiveLimits,
+    down_fingers_along_x_wxyz,
     press,
     stack_poses,
     via,
 )
 from skills.robot import GripperCommand
-from skills.rotations import quaternion_about_axis, quaternion_multiply
 from skills.scene import SceneState
 
 APPROACH_HEIGHT_M = 0.08  # above the push height, for the approach and the lift
@@ -75,6 +76,8 @@ class Push(Primitive):
     )
 
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:
+        import torch
+
         x, y, d = parameters.unbind(-1)
         yaw = context.item_yaw_rad
         # The item's axes in the world: along_edge (its x) and towards_edge (its long y).
@@ -87,7 +90,7 @@ class Push(Primitive):
         start = base + x[:, None] * along_edge + y[:, None] * towards_edge
         end = start + d[:, None] * towards_edge
         back = end - BACK_OFF_M * towards_edge
-        orientation = quaternion_multiply(quaternion_about_axis("z", yaw), DOWN_FINGERS_ALONG_X_WXYZ)[None]
+        orientation = quaternion_multiply(quaternion_about_axis("z", yaw), down_fingers_along_x_wxyz())[None]
         lift = up * APPROACH_HEIGHT_M
         positions = [start + lift, start, end, back, back + lift]
         return stack_poses(positions, [orientation] * len(positions))

@@ -17,25 +17,27 @@ within the cell's ``max_tilt_deg`` and inside the shelf.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:
+    import torch
 
 from skills.context import SkillContext
+from skills.geometry.batched_rotations import quaternion_about_axis, quaternion_multiply
 from skills.parameter_spaces import ParameterSpec
 from skills.primitive import (
-    DOWN_FINGERS_ALONG_X_WXYZ,
     KeyPoseBatch,
     KeyPoseSettings,
     Primitive,
     PrimitiveLimits,
+    down_fingers_along_x_wxyz,
     press,
     stack_poses,
     via,
 )
 from skills.robot import GripperCommand
-from skills.rotations import quaternion_about_axis, quaternion_multiply
 from skills.scene import SceneState
 
 CLEARANCE_ABOVE_OBJECTS_M = 0.07  # grip site above the tallest object when entering/leaving
@@ -92,6 +94,8 @@ class Sweep(Primitive):
     )
 
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:
+        import torch
+
         y, h, d, theta_deg = parameters.unbind(-1)
         s = context.lean_sign
         x_mid = torch.full_like(y, 0.0) + context.shelf_depth_m / 2
@@ -99,12 +103,14 @@ class Sweep(Primitive):
         y_end = y - s * d
 
         def point(py, pz):
+            import torch
+
             return context.shelf_to_world(torch.stack([x_mid, py, pz], dim=-1))
 
         # Tilt about the shelf's x axis: positive theta tips the fingers towards the lean wall.
         tilt = quaternion_about_axis("x", -s * torch.deg2rad(theta_deg))
         shelf_yaw = quaternion_about_axis("z", context.shelf_yaw_rad)
-        orientation = quaternion_multiply(shelf_yaw, quaternion_multiply(tilt, DOWN_FINGERS_ALONG_X_WXYZ))
+        orientation = quaternion_multiply(shelf_yaw, quaternion_multiply(tilt, down_fingers_along_x_wxyz()))
         retreat = context.shelf_to_world(
             torch.stack([torch.full_like(y, -RETREAT_M), torch.zeros_like(y), clear], dim=-1)
         )

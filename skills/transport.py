@@ -21,21 +21,23 @@ no slide. Checks: the item inside the shelf, upright, and let go (not between th
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 from skills.context import GRASP_DEPTH_M, SkillContext
-from skills.parameter_spaces import ParameterSpec
-from skills.primitive import KeyPoseBatch, KeyPoseSettings, Primitive, PrimitiveLimits, stack_poses, via
-from skills.robot import GripperCommand
-from skills.rotations import (
+from skills.geometry.batched_rotations import (
     quaternion_about_axis,
     quaternion_from_matrix_constant,
     quaternion_multiply,
     rotate_vector,
 )
+from skills.parameter_spaces import ParameterSpec
+from skills.primitive import KeyPoseBatch, KeyPoseSettings, Primitive, PrimitiveLimits, stack_poses, via
+from skills.robot import GripperCommand
 from skills.scene import SceneState
 
 APPROACH_YAW_RAD = math.radians(20.0)  # approach yawed towards the shelf: wrist off its limit
@@ -50,7 +52,13 @@ RETREAT_M = 0.10  # then back out in front of the shelf, so the next posture res
 PHASE_2_FIRST_POSE = 5
 TRANSPORT_RELEASE_HEIGHT_M = 0.015  # the heuristic's release height of the item's lower end
 
-SIDE_GRASP_WXYZ = quaternion_from_matrix_constant([[0, 0, 1], [-1, 0, 0], [0, -1, 0]])
+
+@functools.cache
+def side_grasp_wxyz() -> torch.Tensor:
+    """The side grasp's gripper orientation (4,) (computed once; importing needs no torch)."""
+    return quaternion_from_matrix_constant([[0, 0, 1], [-1, 0, 0], [0, -1, 0]])
+
+
 """Gripper horizontal pointing along world -y, fingers closing vertically."""
 
 
@@ -120,6 +128,8 @@ class Transport(Primitive):
     )
 
     def key_poses(self, context: SkillContext, parameters: torch.Tensor) -> KeyPoseBatch:
+        import torch
+
         y, h, d, theta_deg = parameters.unbind(-1)
         dtype = parameters.dtype
         s = context.lean_sign
@@ -131,7 +141,7 @@ class Transport(Primitive):
         end_face = context.item_center_in_world_m + context.item_size_m[1] / 2 * towards_edge
         grasp = (end_face - GRASP_DEPTH_M * towards_edge)[None].expand(y.shape[0], 3)
         grasp_orientation = quaternion_multiply(
-            quaternion_about_axis("z", yaw + approach_yaw), SIDE_GRASP_WXYZ
+            quaternion_about_axis("z", yaw + approach_yaw), side_grasp_wxyz()
         )[None]
         approach_axis = rotate_vector(grasp_orientation, torch.tensor([0.0, 0.0, 1.0], dtype=dtype))
         pregrasp = grasp - PREGRASP_DISTANCE_M * approach_axis
@@ -147,7 +157,7 @@ class Transport(Primitive):
             shelf_yaw,
             quaternion_multiply(
                 quaternion_about_axis("x", torch.tensor(math.pi / 2, dtype=dtype)),
-                quaternion_multiply(quaternion_about_axis("z", approach_yaw), SIDE_GRASP_WXYZ),
+                quaternion_multiply(quaternion_about_axis("z", approach_yaw), side_grasp_wxyz()),
             ),
         )[None]
         tilt = quaternion_about_axis("x", s * torch.deg2rad(theta_deg))
@@ -162,6 +172,8 @@ class Transport(Primitive):
         y_end = y - s * d
 
         def shelf_point(px, py, pz):
+            import torch
+
             return context.shelf_to_world(torch.stack([px, py, pz], dim=-1))
 
         positions = [
@@ -223,4 +235,6 @@ class Transport(Primitive):
 
 
 def _inverse(quaternion: torch.Tensor) -> torch.Tensor:
+    import torch
+
     return quaternion * torch.tensor([1.0, -1.0, -1.0, -1.0], dtype=quaternion.dtype)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from models.dynamics.dataset import Episode
-from skills.scene import quaternion_to_matrix
+from skills.geometry.rotations import quaternion_to_matrix
 
 
 def local_layout(gripper_particles_m: np.ndarray, gripper_pose: np.ndarray) -> np.ndarray:

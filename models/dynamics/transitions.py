@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from models.dynamics.dataset import Episode
-from skills.scene import quaternion_to_matrix
+from skills.geometry.rotations import quaternion_to_matrix
 
 
 @dataclass(frozen=True)

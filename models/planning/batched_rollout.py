@@ -32,7 +32,7 @@ import torch
 
 from models.dynamics.transitions import TransitionBatch
 from models.planning.scene import PlanningScene
-from skills.rotations import rotate_vector
+from skills.geometry.batched_rotations import rotate_vector
 
 
 def gripper_layouts_for(model: torch.nn.Module, labels: tuple[str, ...]) -> torch.Tensor:

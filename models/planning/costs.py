@@ -25,9 +25,9 @@ from models.dynamics.rigid import fit_rigid_transform
 from models.planning.batched_rollout import gripper_layouts_for, rollout_candidates
 from models.planning.scene import GoalParticles, PlanningScene
 from skills.context import SkillContext
+from skills.geometry.batched_rotations import rotate_vector
 from skills.parameter_spaces import ParameterSpace
 from skills.primitive import Primitive
-from skills.rotations import rotate_vector
 from skills.scene import ShelfGeometry
 
 INSIDE_WEIGHT = 10.0

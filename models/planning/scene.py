@@ -15,8 +15,9 @@ import numpy as np
 import torch
 
 from models.dynamics.particles import SolidPart, sample_particles
+from skills.geometry.rotations import quaternion_to_matrix
 from skills.goals import SkillGoal
-from skills.scene import ObjectState, SceneState, quaternion_to_matrix
+from skills.scene import ObjectState, SceneState
 
 PARTICLE_SEED = 20231106  # fixed: particles are a representation, not a random draw
 

@@ -6,8 +6,9 @@ import pytest
 from executive.backends.sim.cell import SimCell
 from executive.config.demonstrations import DEMOS_DIR, load_demonstration
 from executive.config.loading import load_cell
+from skills.geometry.rotations import quaternion_to_matrix
 from skills.goals import goals_for
-from skills.scene import ObjectState, quaternion_to_matrix
+from skills.scene import ObjectState
 
 CELLS = ["shelf_035", "shelf_018", "setup_a", "setup_b", "setup_c", "setup_d", "setup_e", "setup_f"]
 DEMO = load_demonstration(DEMOS_DIR / "shelf_035_sweep_push_transport.yaml")

@@ -5,14 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from skills.scene import (
-    ObjectState,
-    SceneState,
-    ShelfGeometry,
-    lean_sign_of,
-    matrix_to_quaternion,
-    rotation_about,
-)
+from skills.geometry.rotations import matrix_to_quaternion, rotation_about
+from skills.scene import ObjectState, SceneState, ShelfGeometry, lean_sign_of
 
 SHELF = ShelfGeometry(
     position_in_world_m=(0.0, -0.05, 0.81), yaw_rad=0.0, width_m=0.35, depth_m=0.25, inner_height_m=0.40

@@ -9,7 +9,8 @@ from perception.camera_model import Intrinsics, PinholeCamera
 from perception.faces import face_corners_in_object_m, face_size_m, image_corners_px
 from perception.features import apply_homography, fit_homography
 from perception.lifting import LiftError, check_quadrilateral, lift_in_shelf, lift_on_table
-from skills.scene import ShelfGeometry, quaternion_to_matrix, rotation_about
+from skills.geometry.rotations import quaternion_to_matrix, rotation_about
+from skills.scene import ShelfGeometry
 
 TOP = PinholeCamera.from_look_at(
     (-0.28, 0.05, 1.50), (-0.28, 0.05, 0.80), Intrinsics.from_fov(320, 240, 45.0)

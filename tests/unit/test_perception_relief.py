@@ -11,7 +11,8 @@ from perception.faces import FACES, face_size_m, reference_points_in_object_m
 from perception.features import fit_pose_ransac
 from perception.object_database import ObjectDatabase, ObjectEntry
 from perception.pipeline import CellGeometry, ObjectView, PosePipeline
-from skills.scene import ShelfGeometry, rotation_about
+from skills.geometry.rotations import rotation_about
+from skills.scene import ShelfGeometry
 
 CAMERA = PinholeCamera.from_look_at(
     (-0.28, 0.05, 1.50), (-0.28, 0.05, 0.80), Intrinsics.from_fov(640, 480, 45.0)

@@ -9,8 +9,8 @@ import torch
 from executive.config.loading import load_cell
 from skills import registry
 from skills.context import SkillContext
+from skills.geometry.batched_rotations import quaternion_about_axis, quaternion_multiply, rotate_vector
 from skills.parameter_spaces import ParameterError, ParameterSpace
-from skills.rotations import quaternion_about_axis, quaternion_multiply, rotate_vector
 
 PRIMITIVES = {name: registry.primitive(name) for name in registry.skill_names()}
 

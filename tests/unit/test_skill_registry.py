@@ -27,7 +27,7 @@ from skills import registry
 from skills.context import SkillContext
 from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace, ParameterSpec, parameter_names
-from skills.primitive import DOWN_WXYZ, KeyPoseBatch, Primitive, PrimitiveLimits, stack_poses, via
+from skills.primitive import KeyPoseBatch, Primitive, PrimitiveLimits, down_wxyz, stack_poses, via
 from skills.robot import GripperCommand
 from skills.scene import SceneState
 
@@ -59,7 +59,7 @@ class Wave(Primitive):
         top = context.table_top_m + context.item_size_m[2]
         above = torch.stack([centre[0].expand_as(h), centre[1].expand_as(h), top + h], dim=-1)
         up = above + torch.tensor([0.0, 0.0, WAVE_UP_M], dtype=parameters.dtype)
-        return stack_poses([above, up], [DOWN_WXYZ[None]] * 2)
+        return stack_poses([above, up], [down_wxyz()[None]] * 2)
 
     def heuristic_values(self, context: SkillContext) -> dict[str, float]:
         return {"h_m": 0.1}

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from executive.success_check import check_success
-from skills.scene import ObjectState, SceneState, ShelfGeometry, matrix_to_quaternion, rotation_about
+from skills.geometry.rotations import matrix_to_quaternion, rotation_about
+from skills.scene import ObjectState, SceneState, ShelfGeometry
 
 SHELF = ShelfGeometry(
     position_in_world_m=(0.0, -0.05, 0.81), yaw_rad=0.0, width_m=0.35, depth_m=0.25, inner_height_m=0.40

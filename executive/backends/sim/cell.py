@@ -24,7 +24,8 @@ from executive.backends.sim.stowing_env import SHELF_BODY_NAME, CellLayout, Stow
 from executive.backends.sim.texture_filtering import enable_anisotropic_filtering
 from executive.config.loading import LoadedCell
 from models.dynamics.particles import SolidPart, sample_particles
-from skills.scene import GripperState, ObjectState, SceneState, ShelfGeometry, matrix_to_quaternion
+from skills.geometry.rotations import matrix_to_quaternion
+from skills.scene import GripperState, ObjectState, SceneState, ShelfGeometry
 
 SETTLE_WINDOW_STEPS = 100  # objects count as settled when, over this many physics steps,...
 SETTLE_MAX_SHIFT_M = 0.0003  # ...no object moved further than this...

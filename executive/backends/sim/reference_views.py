@@ -27,7 +27,7 @@ from models.dynamics.particles import SolidPart
 from perception.camera_model import Intrinsics, PinholeCamera
 from perception.faces import FACES, FaceName, face_corners_in_object_m, face_size_m
 from perception.object_database import ObjectDatabase, ObjectEntry
-from skills.scene import matrix_to_quaternion, rotation_about
+from skills.geometry.rotations import matrix_to_quaternion, rotation_about
 
 PIXELS_PER_M = 2000.0  # reference image scale: 2 px per mm of face
 RENDER_SIZE_PX = 1000  # square render before warping

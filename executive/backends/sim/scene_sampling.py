@@ -25,7 +25,8 @@ from executive.config.catalog import CatalogObject
 from executive.config.loading import LoadedCell
 from executive.config.schema import ObjectChoice
 from models.dynamics.particles import SolidPart
-from skills.scene import ObjectRole, matrix_to_quaternion, rotation_about
+from skills.geometry.rotations import matrix_to_quaternion, rotation_about
+from skills.scene import ObjectRole
 
 _MAX_TILT_DRAWS = 200
 _DROP_CLEARANCE_M = 0.001  # objects start this far above their support and drop onto it

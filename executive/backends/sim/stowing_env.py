@@ -28,7 +28,7 @@ from robosuite.utils.mjcf_utils import CustomMaterial
 from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample
 from executive.backends.sim.textures import GRID_LAYOUT, GRID_SIZE, texture_file
 from executive.config.schema import CameraConfig, CellConfig
-from skills.scene import matrix_to_quaternion, rotation_about
+from skills.geometry.rotations import matrix_to_quaternion, rotation_about
 
 SHELF_BODY_NAME = "shelf"
 ROBOT_NAME = "Kinova3"

@@ -6,7 +6,10 @@ these helpers keep that differentiable for gradient-based planners.
 
 from __future__ import annotations
 
-import torch
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import torch
 
 
 def quaternion_multiply(first: torch.Tensor, second: torch.Tensor) -> torch.Tensor:
@@ -19,6 +22,8 @@ def quaternion_multiply(first: torch.Tensor, second: torch.Tensor) -> torch.Tens
     Returns:
         Shape (..., 4).
     """
+    import torch
+
     w1, x1, y1, z1 = first.unbind(-1)
     w2, x2, y2, z2 = second.unbind(-1)
     return torch.stack(
@@ -42,6 +47,8 @@ def quaternion_about_axis(axis: str, angle_rad: torch.Tensor) -> torch.Tensor:
     Returns:
         Shape (..., 4).
     """
+    import torch
+
     half = angle_rad / 2
     zero = torch.zeros_like(half)
     vector = [zero, zero, zero]
@@ -49,8 +56,12 @@ def quaternion_about_axis(axis: str, angle_rad: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.cos(half), *vector], dim=-1)
 
 
-def quaternion_from_matrix_constant(columns: list[list[float]], dtype=torch.float64) -> torch.Tensor:
-    """Quaternion (4,) of a constant rotation given by its columns (the images of x, y, z)."""
+def quaternion_from_matrix_constant(columns: list[list[float]], dtype=None) -> torch.Tensor:
+    """Quaternion (4,) of a constant rotation given by its columns (the images of x, y, z);
+    ``dtype`` defaults to float64."""
+    import torch
+
+    dtype = dtype or torch.float64
     import numpy as np
     from scipy.spatial.transform import Rotation
 
@@ -60,6 +71,8 @@ def quaternion_from_matrix_constant(columns: list[list[float]], dtype=torch.floa
 
 def rotate_vector(quaternion: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
     """Rotates ``vector`` (..., 3) by unit ``quaternion`` (..., 4)."""
+    import torch
+
     quaternion, vector = torch.broadcast_tensors(quaternion, torch.nn.functional.pad(vector, (1, 0)))
     vector = vector[..., 1:]
     w = quaternion[..., :1]

@@ -1,0 +1,1 @@
+"""Geometry every layer shares: rotations in NumPy (:mod:`.rotations`) and batched in torch (:mod:`.batched_rotations`)."""
