@@ -64,7 +64,7 @@ def shipped_overrides(path: Path) -> dict:
     """The model settings of a shipped checkpoint, as :func:`models.dynamics.training.train` overrides."""
     import torch
 
-    config = dict(torch.load(path, map_location="cpu", weights_only=False)["config"])
+    config = dict(torch.load(path, map_location="cpu", weights_only=True)["config"])
     config.pop("variant", None)  # set by the kind
     return config
 

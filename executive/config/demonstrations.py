@@ -20,7 +20,9 @@ A demonstration is a YAML file under ``cell_configs/demos/``::
 Positions are metres in the shelf frame (origin at the front-centre of the board top, x into
 the shelf, z up), quaternions (w, x, y, z) of the object's orientation in that frame. The
 loader rejects unknown keys, wrong types, keyframes that do not follow ``skills``, and
-non-unit quaternions, with one line per problem.
+non-unit quaternions, with one line per problem. It reads the file as plain data with
+:mod:`executive.config.strict_yaml`, as cell files are: no aliases, merge keys or keys given
+twice, at most 1 MiB and 64 levels deep.
 """
 
 from __future__ import annotations
@@ -34,6 +36,14 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from executive.config.schema import SkillName
+from executive.config.strict_yaml import (
+    FileTooLargeError,
+    RefusedYamlError,
+    describe_non_file,
+    describe_yaml_error,
+    load_strict,
+    read_limited_text,
+)
 from skills.goals import Demonstration, Keyframe, KeyframeObject
 from skills.registry import skill_names
 
@@ -173,14 +183,25 @@ def load_demonstration(path: str | Path) -> Demonstration:
         DemonstrationError: Missing file, YAML syntax error, or invalid content.
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise DemonstrationError(f"{path}: demonstration file not found")
+    if not path.is_file():
+        raise DemonstrationError(f"{path}: not a regular file ({describe_non_file(path)})")
     try:
-        data = yaml.safe_load(path.read_text())
+        text = read_limited_text(path)
+    except FileTooLargeError as error:
+        raise DemonstrationError(f"{path}: {error}") from None
+    except UnicodeDecodeError:
+        raise DemonstrationError(f"{path}: cannot read: not UTF-8 text") from None
+    except OSError as error:
+        raise DemonstrationError(f"{path}: cannot read: {error.strerror or error}") from None
+    try:
+        data = load_strict(text)
     except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise DemonstrationError(f"{path}: not valid YAML{where}") from None
+        where, problem = describe_yaml_error(error)
+        if isinstance(error, RefusedYamlError):
+            raise DemonstrationError(f"{path}: {where}: {problem}") from None
+        raise DemonstrationError(f"{path}: not valid YAML{f' at {where}' if where else ''}: {problem}") from None
     return parse_demonstration(data, str(path))
 
 

@@ -3,7 +3,9 @@
 :func:`load_cell` is the only way the rest of the executive reads a cell file: it parses the
 YAML, validates it against :class:`~executive.config.schema.CellConfig`, then applies the
 rules that need the catalog (known catalog keys, roles, deformables, the free slot). Every
-problem becomes one line ``field.path: reason`` inside a :class:`ConfigError`.
+problem becomes one line ``field.path: reason`` inside a :class:`ConfigError`. The YAML is read
+as plain data by :mod:`executive.config.strict_yaml` (no aliases, merge keys or keys given twice,
+at most 1 MiB and 64 levels deep), so a hostile file is refused before it is expanded.
 
 Relative paths inside a cell file (demonstration, checkpoints) are relative to the cell
 file's folder; the catalog is ``catalog/objects.yaml`` beside the cell file.
@@ -21,6 +23,14 @@ from pydantic import BaseModel, ValidationError
 
 from executive.config.catalog import Catalog, CatalogObject
 from executive.config.schema import CellConfig, ObjectChoice, SkillFallback
+from executive.config.strict_yaml import (
+    FileTooLargeError,
+    RefusedYamlError,
+    describe_non_file,
+    describe_yaml_error,
+    load_strict,
+    read_limited_text,
+)
 
 CATALOG_RELATIVE_PATH = Path("catalog") / "objects.yaml"
 # The shipped dynamics checkpoints, {skill}_{kind}.pt (see models/checkpoints/README.md).
@@ -99,37 +109,28 @@ def _deduplicate(lines: list[str]) -> list[str]:
     return [line for line in lines if not (line in seen or seen.add(line))]
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe YAML loader that rejects a key given twice (PyYAML keeps the last silently)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r}", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
 def _read_yaml(path: Path) -> Any:
+    """The data of a cell or catalog file, read by the strict loader (:mod:`.strict_yaml`)."""
     if not path.exists():
         raise ConfigError(path, ["file not found"])
     if not path.is_file():
         raise ConfigError(path, ["not a file"])
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
+        text = read_limited_text(path)
+    except FileTooLargeError as error:
+        raise ConfigError(path, [str(error)]) from None
+    except UnicodeDecodeError:
+        raise ConfigError(path, ["cannot read: not UTF-8 text"]) from None
+    except OSError as error:
         raise ConfigError(path, [f"cannot read: {error}"]) from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = load_strict(text)
+    except RefusedYamlError as error:
+        where, problem = describe_yaml_error(error)
+        raise ConfigError(path, [f"{where}: {problem}" if where else problem]) from None
     except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise ConfigError(path, [f"bad YAML syntax: {where}{problem}"]) from None
+        where, problem = describe_yaml_error(error)
+        raise ConfigError(path, [f"bad YAML syntax: {where + ': ' if where else ''}{problem}"]) from None
     if not isinstance(data, dict):
         raise ConfigError(path, [f"expected a mapping at the top level (got {type(data).__name__})"])
     return data
@@ -235,11 +236,17 @@ def _fallback_problems(config: CellConfig) -> list[str]:
 def _path_problems(loaded: LoadedCell) -> list[str]:
     problems = []
     config = loaded.config
-    if config.demonstration is not None and not loaded.resolve(config.demonstration).is_file():
-        problems.append(f"demonstration: file not found ({config.demonstration})")
-    for skill, checkpoint in config.model.checkpoints.items():
-        if not loaded.resolve(checkpoint).is_file():
-            problems.append(f"model.checkpoints.{skill}: file not found ({checkpoint})")
+    named = [("demonstration", config.demonstration)] + [
+        (f"model.checkpoints.{skill}", checkpoint) for skill, checkpoint in config.model.checkpoints.items()
+    ]
+    for field, relative in named:
+        if relative is None:
+            continue
+        resolved = loaded.resolve(relative)
+        if not resolved.exists():
+            problems.append(f"{field}: file not found ({relative})")
+        elif not resolved.is_file():
+            problems.append(f"{field}: not a regular file ({describe_non_file(resolved)}: {relative})")
     kind = config.model.second_opinion
     if kind is not None:
         missing = [s.skill for s in config.skills if not (CHECKPOINT_DIR / f"{s.skill}_{kind}.pt").is_file()]

@@ -17,7 +17,9 @@ own loss.
 from __future__ import annotations
 
 import json
+import re
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -316,6 +318,33 @@ def load_planning_model(path: str | Path, *, compile_propagation: bool = False) 
     return model
 
 
+def _read_checkpoint(path: str | Path) -> object:
+    """The plain data of a checkpoint file, read with ``weights_only``: never unpickled.
+
+    A checkpoint of :func:`train` holds only tensors, dicts, lists, numbers and strings, so it
+    is read by torch's weights-only unpickler, which builds those and nothing else. A file
+    that names any other function or class (what a pickle that runs code does) is refused
+    before anything in it runs.
+
+    Raises:
+        TrainingError: Missing, not a regular file, or not a weights-only checkpoint.
+    """
+    if not Path(path).is_file():
+        raise TrainingError(f"{path}: checkpoint not found")
+    try:
+        with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4": a second stderr line
+            warnings.simplefilter("ignore")
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - any loading failure means an unusable file
+        found = re.search(r"Unsupported global: GLOBAL (\S+)", str(error))
+        if found:
+            raise TrainingError(
+                f"{path}: not a readable checkpoint (refused: it names {found.group(1)}, and a "
+                "checkpoint may hold only tensors and plain values; nothing in it was run)"
+            ) from None
+        raise TrainingError(f"{path}: not a readable checkpoint ({type(error).__name__})") from None
+
+
 def load_model(path: str | Path, *, test_error: bool = True) -> torch.nn.Module:
     """Loads a checkpoint written by :func:`train`.
 
@@ -329,12 +358,7 @@ def load_model(path: str | Path, *, test_error: bool = True) -> torch.nn.Module:
         TrainingError: Missing file, not one of this project's checkpoints, or (with
             ``test_error``) a checkpoint changed since its test error was recorded.
     """
-    if not Path(path).is_file():
-        raise TrainingError(f"{path}: checkpoint not found")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # noqa: BLE001 - any unpickling failure means an unusable file
-        raise TrainingError(f"{path}: not a readable checkpoint ({type(error).__name__})") from None
+    checkpoint = _read_checkpoint(path)
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != "stowing-dynamics-checkpoint/1":
         raise TrainingError(f"{path}: not a dynamics checkpoint of this project")
     model = model_from_config(GNNConfig(**checkpoint["config"]), Normalisation(**checkpoint["normalisation"]))

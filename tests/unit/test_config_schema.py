@@ -685,7 +685,7 @@ def test_a_demonstration_folder_is_not_a_file(cell_dir: Path, base_data: dict[st
     (cell_dir / "demos").mkdir(exist_ok=True)
     problems = load_problems(write_cell(cell_dir, mutated(base_data, (("demonstration",), "demos"))))
     assert [path_of(p) for p in problems] == ["demonstration"]
-    assert "file not found" in problems[0]
+    assert "not a regular file (a directory: demos)" in problems[0]
 
 
 def test_skill_fallback_with_partial_bounds_loads(cell_dir: Path, base_data: dict[str, Any]) -> None:
