@@ -19,6 +19,7 @@ from executive.commands import (
     perceive,
     perception,
     replay,
+    robot_server,
     run,
     skill,
     train,
@@ -41,6 +42,7 @@ COMMANDS = (
     eval_dynamics,
     perception,
     perceive,
+    robot_server,
 )
 
 

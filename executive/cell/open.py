@@ -1,8 +1,10 @@
 """The composition root: the one place that knows which backend serves a cell.
 
 :func:`open_cell` turns a validated cell file into a :class:`~executive.backends.session.CellSession`
-on its backend (the in-process simulator for ``backend.kind: sim``) and composes its scene
-source (ground truth, or vision over the session's cameras, as ``perception.source`` says).
+on its backend (the in-process simulator for ``backend.kind: sim``; a robot driver reached
+over zenoh for ``backend.kind: zenoh``, :mod:`executive.backends.zenoh`) and composes its
+scene source (ground truth, or vision over the session's cameras, as ``perception.source``
+says).
 Every command, the tree's run, ``bench control`` and the benchmark scripts open their cell
 here; no other module imports a backend (``make lint``'s import contracts hold it).
 
@@ -23,9 +25,10 @@ __all__ = ["UnsupportedCellError", "check_supported", "open_cell", "reference_da
 def check_supported(cell: LoadedCell) -> None:
     """Raises :class:`UnsupportedCellError` naming the field this build cannot serve."""
     config = cell.config
-    if config.backend.kind != "sim":
+    if config.backend.kind == "zenoh" and config.perception.source != "ground_truth":
         raise UnsupportedCellError(
-            "backend.kind: 'zenoh' is valid but the zenoh robot backend is not implemented yet; use 'sim'"
+            f"perception.source: {config.perception.source!r} over the zenoh backend needs camera frames, "
+            "which it does not carry yet; use 'ground_truth' (a simulated driver's true scene)"
         )
 
 
@@ -49,11 +52,22 @@ def open_cell(
         The open session; the caller closes it (``with open_cell(...) as session:``).
 
     Raises:
-        UnsupportedCellError: The cell needs a backend this build does not have.
+        UnsupportedCellError: The cell needs a backend this build does not have, or (zenoh) no
+            robot driver answers at its endpoints.
         executive.backends.session.SceneError: The cell admits no scene for ``seed``.
         executive.backends.session.SimulationError: The scene cannot be simulated.
     """
     check_supported(cell)
+    if cell.config.backend.kind == "zenoh":
+        if render:
+            raise UnsupportedCellError(
+                "the zenoh backend carries no camera frames yet: video and images need backend.kind 'sim'"
+            )
+        # NB: the robot and, where the driver is simulated, the scene come from the driver's
+        # process; this one never imports robosuite or mujoco.
+        from executive.backends.zenoh.session import ZenohSession
+
+        return ZenohSession(cell, seed)
     import executive.backends.sim  # noqa: F401 - chooses headless rendering before mujoco loads
     from executive.backends.sim.session import SimSession
 

@@ -140,12 +140,25 @@ ZenohEndpoint = Annotated[
 ]
 
 
+class ZenohSimulator(StrictModel):
+    """What the simulated robot driver (``executive robot-server --sim``) builds: the settings
+    of :class:`SimBackend`, without ``kind``, with the same defaults."""
+
+    control_rate_hz: Annotated[float, Field(gt=0, le=500)] = 20.0  # OSC control rate, Hz
+    settle_steps: Annotated[int, Field(ge=0, le=5000)] = 1500  # max physics steps to settle objects
+    osc_kp: Annotated[float, Field(gt=0, le=2000)] = 300.0  # OSC stiffness (robosuite default 150)
+    multiccd: bool = False  # MuJoCo multi-point convex collision (stops the Robotiq85 closing: keep off)
+
+
 class ZenohBackend(StrictModel):
-    """A robot driver reached over eclipse-zenoh (the zenoh robot issue implements it)."""
+    """A robot driver reached over eclipse-zenoh (``executive/backends/zenoh``, docs/zenoh-robot.md)."""
 
     kind: Literal["zenoh"]
     endpoints: list[ZenohEndpoint] = Field(min_length=1)  # zenoh locators, e.g. tcp/127.0.0.1:7447
     key_prefix: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+(/[A-Za-z0-9_.:\-]+)*$")]  # e.g. stow/cell_1
+    # The simulated driver's settings; None: the simulator's defaults. Read only by
+    # ``executive robot-server --sim``: a real driver ignores it.
+    simulator: ZenohSimulator | None = None
 
 
 Backend = Annotated[SimBackend | ZenohBackend, Field(discriminator="kind")]

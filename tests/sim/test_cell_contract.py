@@ -2,14 +2,29 @@
 is reproducible by seed."""
 
 import glob
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from executive.backends.sim.cell import SimCell
 from executive.config.loading import load_cell
 
-CELL_FILES = sorted(glob.glob("cell_configs/*.yaml"))
+
+def _cell_param(path: str):
+    """The cell file, skipped where its robot is served over zenoh (no simulator in process)."""
+    backend = (yaml.safe_load(Path(path).read_text()) or {}).get("backend") or {}
+    if backend.get("kind") == "zenoh":
+        reason = (
+            f"{path}: backend.kind zenoh: its simulator runs in `executive robot-server --sim`, "
+            "not in process (tests/integration/test_zenoh_robot.py runs it)"
+        )
+        return pytest.param(path, marks=pytest.mark.skip(reason=reason))
+    return path
+
+
+CELL_FILES = [_cell_param(path) for path in sorted(glob.glob("cell_configs/*.yaml"))]
 SEEDS = (0, 1)
 
 

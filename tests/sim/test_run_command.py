@@ -62,20 +62,24 @@ def test_trials_report_success_rate(tmp_path):
     assert result.returncode == (0 if all(successes) else 1), result.stderr
 
 
-def test_valid_but_unsupported_backend_is_bad_input(tmp_path):
+def test_a_zenoh_cell_whose_driver_is_not_running_is_bad_input_naming_the_endpoint(tmp_path):
+    import socket
+
+    with socket.socket() as probe:  # a loopback port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
     data = yaml.safe_load(open("cell_configs/shelf_035.yaml"))
-    data["backend"] = {"kind": "zenoh", "endpoints": ["tcp/127.0.0.1:7447"], "key_prefix": "stow/test"}
+    data["backend"] = {"kind": "zenoh", "endpoints": [f"tcp/127.0.0.1:{port}"], "key_prefix": "stow/test"}
     data.pop("demonstration")  # its relative path does not resolve from tmp_path
     (tmp_path / "catalog").mkdir()
     shutil.copy("cell_configs/catalog/objects.yaml", tmp_path / "catalog" / "objects.yaml")
     (tmp_path / "zenoh.yaml").write_text(yaml.safe_dump(data))
     assert run_executive("validate", str(tmp_path / "zenoh.yaml")).returncode == 0
-    result = run_executive("run", str(tmp_path / "zenoh.yaml"))
+    result = run_executive("run", str(tmp_path / "zenoh.yaml"), "--heuristic")
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1
-    assert (
-        "backend.kind: 'zenoh' is valid but the zenoh robot backend is not implemented yet" in result.stderr
-    )
+    assert f"no zenoh robot driver reachable at tcp/127.0.0.1:{port}" in result.stderr
+    assert "Traceback" not in result.stderr
 
 
 def test_bad_seed_is_bad_input():

@@ -1,0 +1,384 @@
+"""The driver side of the robot protocol: serves one cell session's robot over zenoh.
+
+:class:`RobotServer` is handed an open :class:`~executive.backends.session.CellSession` (the
+robot-server command opens the cell's simulated copy through the composition root) and
+answers the protocol's commands on it (:mod:`executive.backends.zenoh.protocol`):
+
+- It is a zenoh router listening on the cell's ``backend.endpoints`` only (no multicast
+  scouting). One queryable on ``P/**`` answers every key under the prefix, so an unknown verb,
+  an unknown key or another protocol version gets a typed error instead of silence; a put
+  under the prefix is logged and ignored (commands are queries).
+- Its liveliness token ``P/v1/alive/driver`` is declared LAST, once the queryables answer,
+  and withdrawn FIRST on close.
+- ``reset`` with ``rebuild`` opens a new session on the seed (``reopen``), so the scene is
+  bit for bit what opening the cell in process gives; without, it resets in place.
+- Commands run one at a time (a lock), each at once: ``send_goal`` acks with the goal id,
+  ``poll`` advances the goal. ``lockstep`` clock: the simulator advances only inside
+  ``poll`` (exactly one in-process ``SimRobot.poll()``: one control step) and ``stop`` (the
+  in-process ``stop()``'s one held step), so a run is reproducible.
+- One goal at a time: a second goal while one runs is refused (``goal_active``); a goal id
+  this driver has accepted before is refused (``goal_id_reused``).
+- A malformed or unexpected message never crashes it: it gets an error reply and a log line;
+  an unexpected exception in a handler is ``internal`` (logged with its traceback).
+
+The later work (``realtime`` clock, camera frames, the Kortex driver, stall detection, stopping
+the arm when the executive's token vanishes) is not here yet.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable, Sequence
+
+import zenoh
+
+from executive.backends.session import CellSession, SceneError, SimulationError
+from executive.backends.zenoh.protocol import (
+    ENCODING,
+    PROTOCOL_VERSION,
+    CancelRequest,
+    CancelResult,
+    ClearFaultRequest,
+    ClearFaultResult,
+    GoalAccepted,
+    InfoRequest,
+    InfoResult,
+    KeyLayout,
+    PollRequest,
+    PollResult,
+    PostureGoalMessage,
+    ProtocolError,
+    ResetRequest,
+    ResetResult,
+    RobotStateMessage,
+    SceneRequest,
+    SceneResult,
+    SendGoalRequest,
+    StatePublication,
+    StateRequest,
+    StateResult,
+    StopRequest,
+    StopResult,
+    error_body,
+    goal_from_message,
+    manifest_to_message,
+    parse_request,
+    result_body,
+    robot_state_to_message,
+    scene_to_message,
+    status_to_message,
+)
+from executive.backends.zenoh.transport import session_config
+from skills.robot import GoalState
+
+log = logging.getLogger(__name__)
+
+CLOCKS = ("lockstep",)  # "realtime" is later work
+
+
+class Refusal(Exception):
+    """A command the driver answers with a typed error."""
+
+    def __init__(self, type_: str, description: str):
+        super().__init__(description)
+        self.type = type_
+        self.description = description
+
+
+class RobotServer:
+    """Serves ``session``'s robot on ``endpoints`` under ``key_prefix`` (see the module docstring).
+
+    Args:
+        session: The open cell session whose robot (and, simulated, scene) is served; the
+            caller owns and closes it.
+        key_prefix: The cell's ``backend.key_prefix``.
+        endpoints: Where to listen (``backend.endpoints``).
+        clock: ``lockstep`` (the only clock so far).
+        driver: What serves the robot, for the ``info`` reply.
+        control_period_s: Robot time one lockstep poll advances (``info``), if known.
+        reopen: Opens a new session of the same cell on a seed, for ``reset`` with
+            ``rebuild``; None resets in place instead. A reopened session replaces
+            :attr:`session` (the replaced one is closed here); the caller closes the last.
+    """
+
+    def __init__(
+        self,
+        session: CellSession,
+        *,
+        key_prefix: str,
+        endpoints: Sequence[str],
+        clock: str = "lockstep",
+        driver: str = "simulated driver",
+        control_period_s: float | None = None,
+        reopen: Callable[[int], CellSession] | None = None,
+    ):
+        if clock not in CLOCKS:
+            raise ValueError(f"clock {clock!r} is not implemented yet (only {', '.join(CLOCKS)})")
+        self.session = session
+        self.layout = KeyLayout(key_prefix)
+        self.endpoints = tuple(endpoints)
+        self.clock = clock
+        self.driver = driver
+        self.control_period_s = control_period_s
+        self._reopen = reopen
+        self._lock = threading.Lock()
+        self._accepted_goal_ids: set[str] = set()
+        self._goal_id: str | None = None  # the executive's id of the robot's current goal
+        self._running = False
+        self._fresh = True  # the physics has not moved since the scene was set up
+        self._sequence = 0
+        self._closing = False
+        self._zenoh: zenoh.Session | None = None
+        self._entities: list = []
+        self._publisher: zenoh.Publisher | None = None
+        self._token = None
+        self.handled = 0  # commands answered (results and errors), for tests and logs
+
+    # -- lifecycle -------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Listens, declares the queryable, the put watch, the state publisher, then (last)
+        the liveliness token.
+
+        Raises:
+            zenoh.ZError: The endpoints cannot be listened on (e.g. the port is taken).
+        """
+        self._zenoh = zenoh.open(session_config("router", listen=self.endpoints))
+        try:
+            self._entities.append(self._zenoh.declare_queryable(self.layout.everything, self._on_query))
+            self._entities.append(
+                self._zenoh.declare_subscriber(
+                    self.layout.everything, self._on_put, allowed_origin=zenoh.Locality.REMOTE
+                )
+            )
+            self._entities.append(
+                self._zenoh.liveliness().declare_subscriber(self.layout.executive_alive, self._on_executive)
+            )
+            self._publisher = self._zenoh.declare_publisher(self.layout.state, encoding=ENCODING)
+            self._entities.append(self._publisher)
+            self._token = self._zenoh.liveliness().declare_token(self.layout.driver_alive)  # LAST
+        except BaseException:
+            self._zenoh.close()
+            self._zenoh = None
+            raise
+
+    def close(self) -> None:
+        """Withdraws the liveliness token first, waits for a command in progress, closes
+        zenoh (idempotent). The cell session stays open (its owner closes it)."""
+        if self._zenoh is None:
+            return
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        with self._lock:
+            self._closing = True
+        for entity in reversed(self._entities):
+            try:
+                entity.undeclare()
+            except zenoh.ZError:
+                pass
+        self._entities.clear()
+        self._zenoh.close()
+        self._zenoh = None
+
+    def __enter__(self) -> RobotServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    # -- zenoh callbacks (never raise: zenoh would print and swallow it) -------------------
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        with query:
+            key = str(query.key_expr)
+            try:
+                body = self._answer(key, None if query.payload is None else query.payload.to_bytes())
+            except Refusal as refusal:
+                log.warning("refused %s: %s: %s", key, refusal.type, refusal.description)
+                self._reply(query, error_body(refusal.type, refusal.description), ok=False)
+                return
+            except Exception as error:  # noqa: BLE001 - reported to the caller, logged, served on
+                log.exception("internal error answering %s", key)
+                self._reply(
+                    query, error_body("internal", f"{key}: {type(error).__name__}: {error}"), ok=False
+                )
+                return
+            self._reply(query, body, ok=True)
+
+    def _reply(self, query: zenoh.Query, body: str, *, ok: bool) -> None:
+        self.handled += 1
+        try:
+            if ok:
+                query.reply(query.key_expr, body, encoding=ENCODING)
+            else:
+                query.reply_err(body, encoding=ENCODING)
+        except Exception as error:  # noqa: BLE001 - e.g. the caller timed out and left
+            log.warning("could not reply on %s: %s", query.key_expr, error)
+
+    def _on_put(self, sample: zenoh.Sample) -> None:
+        log.warning(
+            "ignored a %s on %s: commands are queries (get) on %s",
+            "delete" if sample.kind == zenoh.SampleKind.DELETE else "put",
+            sample.key_expr,
+            self.layout.command("<verb>"),
+        )
+
+    def _on_executive(self, sample: zenoh.Sample) -> None:
+        gone = sample.kind == zenoh.SampleKind.DELETE
+        log.info("executive %s (%s)", "gone" if gone else "connected", sample.key_expr)
+
+    # -- commands --------------------------------------------------------------------------
+
+    def _answer(self, key: str, payload: bytes | None) -> str:
+        """The JSON result of the query on ``key``; raises :class:`Refusal` for an error reply."""
+        kind, what = self.layout.route(key)
+        if kind != "verb":
+            raise Refusal(kind, what)
+        try:
+            request = parse_request(what, payload)
+        except ProtocolError as error:
+            raise Refusal(error.type, error.description) from None
+        with self._lock:
+            if self._closing:
+                raise Refusal("internal", "the driver is shutting down")
+            result = getattr(self, f"_do_{what}")(request)
+        return result_body(result)
+
+    def _robot(self):
+        return self.session.robot  # read again each time: a reset replaces it
+
+    def _do_send_goal(self, request: SendGoalRequest) -> GoalAccepted:
+        if request.goal_id in self._accepted_goal_ids:
+            raise Refusal(
+                "goal_id_reused",
+                f"goal id {request.goal_id!r} was already used on this driver; every goal needs a new id",
+            )
+        if self._running:
+            raise Refusal(
+                "goal_active",
+                f"goal {self._goal_id!r} is still running; cancel it first (one goal at a time)",
+            )
+        robot = self._robot()
+        fault = robot.state().fault
+        if fault is not None:
+            raise Refusal("robot_fault", f"robot fault: {fault}; clear_fault first")
+        if isinstance(request.goal, PostureGoalMessage):
+            joints = len(robot.home_posture_rad)
+            if len(request.goal.joint_positions_rad) != joints:
+                raise Refusal(
+                    "invalid_goal",
+                    f"goal.joint_positions_rad: this arm has {joints} joints, got {len(request.goal.joint_positions_rad)}",
+                )
+        try:
+            robot.send_goal(goal_from_message(request.goal))
+        except RuntimeError as error:
+            raise Refusal("goal_active", str(error)) from None
+        self._accepted_goal_ids.add(request.goal_id)
+        self._goal_id = request.goal_id
+        self._running = True
+        self._fresh = False
+        return GoalAccepted(goal_id=request.goal_id, accepted=True)
+
+    def _do_poll(self, request: PollRequest) -> PollResult:
+        if self._goal_id is None:
+            raise Refusal(
+                "unknown_goal", f"poll {request.goal_id!r}: no goal has been sent since the scene was set up"
+            )
+        if request.goal_id != self._goal_id:
+            raise Refusal("unknown_goal", f"poll {request.goal_id!r}: the current goal is {self._goal_id!r}")
+        robot = self._robot()
+        status = robot.poll()
+        if status.state is not GoalState.RUNNING:
+            self._running = False
+        state = self._publish(robot)
+        return PollResult(status=status_to_message(status, self._goal_id), robot=state)
+
+    def _do_cancel(self, request: CancelRequest) -> CancelResult:
+        robot = self._robot()
+        robot.cancel()
+        self._running = False
+        state = robot_state_to_message(robot.state())
+        if self._goal_id is None:
+            return CancelResult(status=None, robot=state)
+        # Not running any more after cancel: poll() only reads the status (no step).
+        return CancelResult(status=status_to_message(robot.poll(), self._goal_id), robot=state)
+
+    def _do_stop(self, request: StopRequest) -> StopResult:
+        robot = self._robot()
+        robot.stop()
+        self._running = False
+        self._fresh = False  # stop holds the arm for a control step: the physics moved
+        return StopResult(robot=self._publish(robot))
+
+    def _do_clear_fault(self, request: ClearFaultRequest) -> ClearFaultResult:
+        robot = self._robot()
+        robot.clear_fault()
+        return ClearFaultResult(robot=robot_state_to_message(robot.state()))
+
+    def _do_state(self, request: StateRequest) -> StateResult:
+        return StateResult(robot=robot_state_to_message(self._robot().state()), sequence=self._sequence)
+
+    def _do_reset(self, request: ResetRequest) -> ResetResult:
+        if self.session.ground_truth is None:
+            raise Refusal("not_simulated", "reset needs a simulated driver (a real arm cannot set up scenes)")
+        rebuilt = request.rebuild and self._reopen is not None
+        try:
+            if rebuilt:
+                replaced, self.session = self.session, self._reopen(request.seed)
+                replaced.close()
+            else:
+                self.session.reset(request.seed)
+        except (SceneError, SimulationError) as error:
+            raise Refusal("reset_failed", f"seed {request.seed}: {error}") from None
+        self._goal_id, self._running, self._fresh = None, False, True
+        robot = self._robot()
+        self._publish(robot)
+        return ResetResult(
+            seed=self.session.seed,
+            rebuilt=rebuilt,
+            manifest=manifest_to_message(self.session.manifest),
+            home_posture_rad=tuple(float(v) for v in robot.home_posture_rad),
+            robot=robot_state_to_message(robot.state()),
+            notes=tuple(self.session.scene_notes()),
+        )
+
+    def _do_scene(self, request: SceneRequest) -> SceneResult:
+        if self.session.ground_truth is None:
+            raise Refusal("not_simulated", "scene is the simulator's ground truth; this driver has none")
+        return SceneResult(
+            ground_truth=True, source="simulator", scene=scene_to_message(self.session.ground_truth())
+        )
+
+    def _do_info(self, request: InfoRequest) -> InfoResult:
+        robot = self._robot()
+        simulated = self.session.ground_truth is not None
+        return InfoResult(
+            protocol=PROTOCOL_VERSION,
+            driver=self.driver,
+            simulated=simulated,
+            clock=self.clock,
+            cell_id=self.session.cell.config.cell_id,
+            seed=self.session.seed if simulated else None,
+            fresh=self._fresh,
+            control_period_s=self.control_period_s,
+            home_posture_rad=tuple(float(v) for v in robot.home_posture_rad),
+            manifest=manifest_to_message(self.session.manifest),
+            robot=robot_state_to_message(robot.state()),
+            notes=tuple(self.session.scene_notes()),
+        )
+
+    def _publish(self, robot) -> RobotStateMessage:
+        """Publishes the arm's state under the next sequence number; returns it."""
+        self._sequence += 1
+        state = robot_state_to_message(robot.state())
+        message = StatePublication(protocol=PROTOCOL_VERSION, sequence=self._sequence, robot=state)
+        if self._publisher is None:
+            return state
+        try:
+            self._publisher.put(message.model_dump_json())
+        except zenoh.ZError as error:
+            log.warning("could not publish the robot state: %s", error)
+        return state

@@ -1,0 +1,359 @@
+"""The robot over zenoh, end to end: ``executive robot-server --sim --clock lockstep`` in one
+process, the executive in another, on a free loopback port.
+
+(a) A heuristic run over zenoh is the in-process run: the same success, every object within
+1 mm, and the executive never imports robosuite or mujoco. (b) Malformed bodies, an unknown
+verb, a second concurrent goal and a replayed goal id get typed errors, and the server keeps
+answering. (c) A server killed (SIGKILL) mid-run ends the executive's run with a clear robot
+error, not a hang. Every process has a generous guard and is killed at teardown.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+import zenoh
+
+from executive.backends.zenoh import protocol
+from executive.backends.zenoh.transport import DriverClient, DriverUnavailableError, session_config
+from executive.config.loading import load_cell
+from skills.robot import GripperCommand, PostureGoal, hold_goal
+
+ROOT = Path(__file__).resolve().parents[2]
+ZENOH_CELL = ROOT / "cell_configs" / "shelf_035_zenoh.yaml"
+SIM_CELL = ROOT / "cell_configs" / "shelf_035.yaml"
+START_GUARD_S = 120  # the server imports robosuite and builds the scene (seconds; more when busy)
+RUN_GUARD_S = 300  # one heuristic run of shelf_035 (about 20 s)
+POSITION_TOLERANCE_M = 0.001
+ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+
+# Runs the executive in process and reports what it imported (written last, on stdout).
+PROBE = """
+import json, sys
+from executive.cli import main
+code = main(sys.argv[1:])
+print("IMPORTED " + json.dumps(sorted(m for m in sys.modules if m.startswith(("robosuite", "mujoco", "executive.backends.sim")))))
+sys.exit(code)
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def zenoh_cell_copy(folder: Path, port: int, prefix: str) -> Path:
+    """shelf_035_zenoh.yaml on ``port`` under ``prefix``, beside a copy of the catalog and demos."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "catalog").mkdir(exist_ok=True)
+    shutil.copyfile(ROOT / "cell_configs" / "catalog" / "objects.yaml", folder / "catalog" / "objects.yaml")
+    shutil.copytree(ROOT / "cell_configs" / "demos", folder / "demos", dirs_exist_ok=True)
+    data = yaml.safe_load(ZENOH_CELL.read_text())
+    data["backend"]["endpoints"] = [f"tcp/127.0.0.1:{port}"]
+    data["backend"]["key_prefix"] = prefix
+    path = folder / "zenoh_cell.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+class RobotServer:
+    """``executive robot-server CELL --sim --clock lockstep`` as a subprocess (killed at exit)."""
+
+    def __init__(self, cell: Path, log: Path):
+        self.cell, self.log = cell, log
+        self.process: subprocess.Popen | None = None
+
+    def start(self) -> RobotServer:
+        self.process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "executive.cli",
+                "robot-server",
+                str(self.cell),
+                "--sim",
+                "--clock",
+                "lockstep",
+            ],
+            cwd=ROOT,
+            env=ENV,
+            stdout=self.log.open("w"),
+            stderr=subprocess.STDOUT,
+        )
+        return self
+
+    def wait_ready(self) -> None:
+        deadline = time.monotonic() + START_GUARD_S
+        while time.monotonic() < deadline:
+            if "robot-server: serving" in self.output():
+                return
+            if self.process.poll() is not None:
+                pytest.fail(f"robot-server exited {self.process.returncode}:\n{self.output()}")
+            time.sleep(0.1)
+        pytest.fail(f"robot-server not serving after {START_GUARD_S} s:\n{self.output()}")
+
+    def output(self) -> str:
+        return self.log.read_text() if self.log.exists() else ""
+
+    def alive(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def kill(self) -> None:
+        if self.alive():
+            self.process.kill()
+        if self.process is not None:
+            self.process.wait(timeout=30)
+
+
+def run_probe(*args: str, timeout_s: float = RUN_GUARD_S) -> tuple[subprocess.CompletedProcess, list[str]]:
+    """``executive ARGS`` in process in a subprocess; also what it imported of the simulator."""
+    result = subprocess.run(
+        [sys.executable, "-c", PROBE, *args],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+    lines = [line for line in result.stdout.splitlines() if line.startswith("IMPORTED ")]
+    assert lines, (
+        f"the probe did not finish (exit {result.returncode}):\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    )
+    return result, json.loads(lines[-1].removeprefix("IMPORTED "))
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """A fresh robot-server on a free port: ``(cell path, port, prefix, server)``."""
+    folder = tmp_path_factory.mktemp("zenoh_cell")
+    port, prefix = free_port(), "stow/shelf_035_test"
+    cell = zenoh_cell_copy(folder, port, prefix)
+    server = RobotServer(cell, folder / "server.log").start()
+    try:
+        yield cell, port, prefix, server
+    finally:
+        server.kill()
+
+
+# ---------------------------------------------------------------------------------------
+# (a) the same run over zenoh as in process
+
+
+def test_lockstep_run_over_zenoh_matches_the_in_process_run(served, tmp_path):
+    cell, _, _, server = served
+    # The in-process baseline runs while the server starts.
+    started = time.monotonic()
+    baseline = subprocess.run(
+        [sys.executable, "-m", "executive.cli", "run", str(SIM_CELL), "--heuristic", "--seed", "0",
+         "--report", str(tmp_path / "sim.json")],
+        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=RUN_GUARD_S,
+    )  # fmt: skip
+    assert baseline.returncode in (0, 1), baseline.stderr
+    sim_s = time.monotonic() - started
+    server.wait_ready()
+    started = time.monotonic()
+    result, imported = run_probe(
+        "run", str(cell), "--heuristic", "--seed", "0", "--report", str(tmp_path / "zenoh.json")
+    )
+    zenoh_s = time.monotonic() - started
+    assert result.returncode == baseline.returncode, result.stderr[-3000:]
+    assert imported == [], f"the executive imported the simulator: {imported}"
+
+    sim, over_zenoh = (json.loads((tmp_path / name).read_text()) for name in ("sim.json", "zenoh.json"))
+    assert over_zenoh["success"] == sim["success"]
+    assert [o["name"] for o in over_zenoh["objects"]] == [o["name"] for o in sim["objects"]]
+    deviations = {
+        a["name"]: math.dist(a["position_m"], b["position_m"])
+        for a, b in zip(sim["objects"], over_zenoh["objects"])
+    }
+    worst = max(deviations.values())
+    print(
+        f"\nlargest final position deviation {worst * 1000:.4f} mm ({deviations}); "
+        f"in process {sim_s:.1f} s, over zenoh {zenoh_s:.1f} s (wall, process start included)"
+    )
+    assert worst <= POSITION_TOLERANCE_M, deviations
+    assert [s["params"] for s in over_zenoh["steps"]] == [s["params"] for s in sim["steps"]]
+    assert server.alive()
+
+
+# ---------------------------------------------------------------------------------------
+# (b) typed errors, and the server keeps answering
+
+
+def _raw(session: zenoh.Session, key: str, payload: bytes | str | None) -> tuple[bool, dict]:
+    """One query; (whether it was a result reply, the parsed body)."""
+    kwargs = {} if payload is None else {"payload": payload}
+    replies = list(session.get(key, timeout=10.0, consolidation=zenoh.ConsolidationMode.NONE, **kwargs))
+    assert len(replies) == 1, f"{key}: {len(replies)} replies"
+    reply = replies[0]
+    sample = reply.ok if reply.ok is not None else reply.err
+    return reply.ok is not None, json.loads(sample.payload.to_bytes())
+
+
+def _refused(session, key, payload, expected_type: str) -> str:
+    ok, body = _raw(session, key, payload)
+    assert not ok, body
+    error = protocol.ErrorReply.model_validate_json(json.dumps(body)).error  # the typed error's own schema
+    assert error.type == expected_type, (key, payload, error)
+    assert error.description and "\n" not in error.description
+    return error.description
+
+
+def _send_goal_body(goal_id: str, goal) -> str:
+    return protocol.SendGoalRequest(
+        protocol=1, goal_id=goal_id, goal=protocol.goal_to_message(goal)
+    ).model_dump_json()
+
+
+def test_malformed_and_unexpected_messages_get_typed_errors(served):
+    cell, port, prefix, server = served
+    server.wait_ready()
+    keys = protocol.KeyLayout(prefix)
+    with zenoh.open(session_config("client", connect=[f"tcp/127.0.0.1:{port}"])) as session:
+        ok, body = _raw(session, keys.command("state"), '{"protocol": 1}')
+        assert ok and body["protocol"] == 1
+        state = protocol.robot_state_from_message(
+            protocol.StateResult.model_validate_json(json.dumps(body["result"])).robot
+        )
+        hold = hold_goal(state, GripperCommand.OPEN, 30.0)  # a dwell where the arm is (never polled)
+        valid_goal = json.loads(_send_goal_body("probe-0", hold))
+
+        poll = keys.command("poll")
+        _refused(session, poll, None, "malformed_request")
+        _refused(session, poll, b"\xff\xfe\x00 not utf-8", "malformed_request")
+        _refused(session, poll, "{not json", "malformed_request")
+        _refused(session, poll, "[1, 2, 3]", "malformed_request")
+        assert "protocol" in _refused(session, poll, '{"goal_id": "g"}', "malformed_request")
+        _refused(session, poll, '{"protocol": 2, "goal_id": "g"}', "unsupported_protocol")
+        _refused(session, poll, '{"protocol": "1", "goal_id": "g"}', "unsupported_protocol")
+        assert "unknown key" in _refused(
+            session, poll, '{"protocol": 1, "goal_id": "g", "x": 1}', "malformed_request"
+        )
+        assert "goal_id" in _refused(
+            session, poll, '{"protocol": 1, "goal_id": "a b/c"}', "malformed_request"
+        )
+        _refused(session, poll, '{"protocol": 1, "goal_id": "nothing-sent"}', "unknown_goal")
+        send = keys.command("send_goal")
+        broken = json.loads(json.dumps(valid_goal))
+        del broken["goal"]["key_poses"][0]["settings"]["tolerance_m"]
+        assert "tolerance_m" in _refused(session, send, json.dumps(broken), "malformed_request")
+        nan = json.dumps(valid_goal).replace(json.dumps(valid_goal["goal"]["timeout_s"]), "NaN", 1)
+        _refused(session, send, nan, "malformed_request")
+        text = json.loads(json.dumps(valid_goal))
+        text["goal"]["key_poses"][0]["position_in_world_m"][0] = "0.1"
+        _refused(session, send, json.dumps(text), "malformed_request")
+        empty = json.loads(json.dumps(valid_goal))
+        empty["goal"]["key_poses"] = []
+        _refused(session, send, json.dumps(empty), "malformed_request")
+        _refused(session, send, _send_goal_body("probe-joints", PostureGoal((0.0, 0.1, 0.2))), "invalid_goal")
+        _refused(session, send, "x" * (protocol.MAX_REQUEST_BYTES + 1), "malformed_request")
+        _refused(session, f"{keys.root}/robot/cmd/fly", '{"protocol": 1}', "unknown_verb")
+        _refused(session, f"{prefix}/v2/robot/cmd/poll", '{"protocol": 2}', "unsupported_protocol")
+        _refused(session, keys.state, '{"protocol": 1}', "unknown_key")
+        _refused(session, f"{prefix}/elsewhere", '{"protocol": 1}', "unknown_key")
+        session.put(keys.command("stop"), '{"protocol": 1}')  # a put, not a query: logged, ignored
+
+        # One goal at a time, and a goal id is never reused.
+        ok, body = _raw(session, send, _send_goal_body("probe-1", hold))
+        assert ok and body["result"] == {"goal_id": "probe-1", "accepted": True}
+        assert "probe-1" in _refused(session, send, _send_goal_body("probe-2", hold), "goal_active")
+        ok, body = _raw(session, keys.command("cancel"), '{"protocol": 1}')
+        assert ok and body["result"]["status"]["state"] == "canceled"
+        _refused(session, send, _send_goal_body("probe-1", hold), "goal_id_reused")
+        ok, body = _raw(session, send, _send_goal_body("probe-3", hold))
+        assert ok and body["result"]["goal_id"] == "probe-3"
+        _refused(session, poll, '{"protocol": 1, "goal_id": "probe-1"}', "unknown_goal")
+        ok, body = _raw(session, keys.command("stop"), '{"protocol": 1}')
+        assert ok
+
+        ok, body = _raw(session, keys.command("info"), '{"protocol": 1}')
+        info = protocol.InfoResult.model_validate_json(json.dumps(body["result"]))
+        assert info.simulated and info.clock == "lockstep" and not info.fresh
+
+        # Resets: in place, and rebuilt (a new simulator, as opening the cell on the seed).
+        reset = keys.command("reset")
+        _refused(session, reset, '{"protocol": 1, "seed": -1, "rebuild": false}', "malformed_request")
+        assert "rebuild" in _refused(session, reset, '{"protocol": 1, "seed": 3}', "malformed_request")
+        for rebuild in (False, True):
+            ok, body = _raw(session, reset, json.dumps({"protocol": 1, "seed": 3, "rebuild": rebuild}))
+            assert ok and (body["result"]["seed"], body["result"]["rebuilt"]) == (3, rebuild), body
+        _refused(session, poll, '{"protocol": 1, "goal_id": "probe-3"}', "unknown_goal")  # forgotten
+
+        # Still answering, and every refusal was logged.
+        ok, body = _raw(session, keys.command("info"), '{"protocol": 1}')
+        info = protocol.InfoResult.model_validate_json(json.dumps(body["result"]))
+        assert info.simulated and info.fresh and info.seed == 3
+    assert server.alive()
+    log = server.output()
+    assert log.count("refused") >= 20 and "ignored a put" in log and "Traceback" not in log
+
+
+def test_no_driver_is_a_clear_error_naming_the_endpoint(served, tmp_path):
+    _, port, _, server = served
+    server.wait_ready()
+    # Nothing listens on the port.
+    closed = free_port()
+    with pytest.raises(DriverUnavailableError, match=f"tcp/127.0.0.1:{closed}"):
+        DriverClient([f"tcp/127.0.0.1:{closed}"], "stow/nobody", connect_timeout_s=0.5)
+    # A zenoh router answers there, but no driver serves the prefix.
+    from executive.cell.open import open_cell
+
+    cell = load_cell(zenoh_cell_copy(tmp_path, port, "stow/nobody"))
+    with pytest.raises(DriverUnavailableError, match=f"stow/nobody at tcp/127.0.0.1:{port}"):
+        open_cell(cell, 0)
+
+
+# ---------------------------------------------------------------------------------------
+# (c) the driver killed mid-run
+
+
+def test_killed_server_ends_the_run_with_a_robot_error(tmp_path):
+    port = free_port()
+    cell = zenoh_cell_copy(tmp_path, port, "stow/shelf_035_kill")
+    server = RobotServer(cell, tmp_path / "server.log").start()
+    output = tmp_path / "executive.out"
+    executive = None
+    try:
+        server.wait_ready()
+        with output.open("w") as sink:
+            executive = subprocess.Popen(
+                [sys.executable, "-m", "executive.cli", "run", str(cell), "--heuristic", "--seed", "0",
+                 "--report", str(tmp_path / "report.json")],
+                cwd=ROOT, env=ENV, stdout=sink, stderr=subprocess.STDOUT,
+            )  # fmt: skip
+        deadline = time.monotonic() + RUN_GUARD_S
+        while "execute sweep (<= 12 s): RUNNING" not in output.read_text():
+            assert executive.poll() is None, output.read_text()
+            assert time.monotonic() < deadline, "the run never started executing"
+            time.sleep(0.05)
+        time.sleep(1.0)  # mid-sweep
+        os.kill(server.process.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        code = executive.wait(timeout=120)  # the hang guard
+        ended_s = time.monotonic() - killed
+    finally:
+        if executive is not None and executive.poll() is None:
+            executive.kill()
+            executive.wait(timeout=30)
+        server.kill()
+    text = output.read_text()
+    print(f"\nthe run ended {ended_s:.2f} s after the SIGKILL (exit {code})")
+    assert code == 1, text[-3000:]
+    assert "robot driver lost" in text and f"tcp/127.0.0.1:{port}" in text
+    assert "Traceback" not in text
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["success"] is False
+    assert report["operator_request"].startswith("robot fault: robot driver lost")
+    assert any("the last one the driver sent" in note for note in report["notes"])
