@@ -10,7 +10,6 @@ can hold and writes the object database.
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 
 from executive.backends.session import CellSession
 from executive.cell.open import load_or_build_database, open_cell, reference_database
+from executive.cell.report import write_bytes_atomically, write_json_atomically
 from executive.cell.vision import contrast_threshold, object_views, rotation_error_deg
 from executive.config.geometry import cell_geometry
 from executive.config.loading import LoadedCell
@@ -153,11 +153,13 @@ def command_perceive(
         for name, (image, frame) in result.frames.items():
             drawn = annotate_frame(image, frame, database)
             path = save_images / f"{report['cell']}_seed{report['seed']}_{name}.png"
-            cv2.imwrite(str(path), cv2.cvtColor(drawn, cv2.COLOR_RGB2BGR))
+            encoded, png = cv2.imencode(".png", cv2.cvtColor(drawn, cv2.COLOR_RGB2BGR))
+            if not encoded:
+                raise RuntimeError(f"{path}: OpenCV could not encode the image as PNG")
+            write_bytes_atomically(path, png.tobytes())
             print(f"  image written to {path}")
     if json_path is not None:
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(report, indent=1) + "\n")
+        write_json_atomically(json_path, report, indent=1)
         print(f"  report written to {json_path}")
     return 0 if found == len(report["objects"]) else 1
 

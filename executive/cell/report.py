@@ -9,19 +9,27 @@ until goals exist); ``steps``: per skill step ``skill``, ``params``, ``status``,
 ``planner (kept the heuristic prior)``, ``planner (kept the heuristic prior, vetoed by the second
 opinion)``, ``heuristic``; null if not run); ``operator_request`` (null, or why the run
 stopped for a person); ``interrupted`` (null, or the ``node``, ``step`` and ``tick`` a stop
-request preempted). ``--trials`` wraps reports as ``{"trials": [...], "success_rate": x}``.
+request preempted). ``--trials`` wraps reports as ``{"interrupted": ..., "trials": [...],
+"success_rate": x, "finished": n}`` (:func:`trials_report`): a trial a stop request
+preempted stays in ``trials`` (its own ``interrupted`` says where) but is not counted.
+
+Every file is written atomically (a temporary file in the same folder, then ``os.replace``)
+with mode 0644 less the umask: :func:`write_json_atomically`, :func:`write_bytes_atomically`
+and, for writers that take a path, :func:`atomic_output`.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from executive.config.schema import CellConfig
 from executive.success_check import SuccessReport
+from executive.tree.run_log import temporary_beside
 
 REPORT_VERSION = 1
 STEP_STATUSES = ("not_run", "succeeded", "failed", "interrupted")
@@ -95,22 +103,67 @@ def build_report(
     }
 
 
-def trials_report(reports: list[dict[str, Any]]) -> dict[str, Any]:
-    """Wraps several runs: ``{"trials": [...], "success_rate": x}``."""
-    successes = sum(1 for report in reports if report["success"])
-    return {"trials": reports, "success_rate": successes / len(reports) if reports else 0.0}
+def trials_report(reports: list[dict[str, Any]], seeds: list[int] | None = None) -> dict[str, Any]:
+    """Wraps several runs: ``{"interrupted": ..., "trials": [...], "success_rate": x, "finished": n}``.
+
+    ``interrupted`` (first, so a reader sees it at the top): null, or the ``seed``, ``node``,
+    ``step`` and ``tick`` of the trial a stop request preempted (``node``, ``step`` and
+    ``tick`` null where the stop came between trials: ``seed`` is then the first one that
+    did not run; that needs ``seeds``, the seeds asked for). ``success_rate`` is over the
+    ``finished`` trials: an interrupted one is neither a success nor a failure.
+    """
+    finished = [report for report in reports if report.get("interrupted") is None]
+    interrupted = None
+    stopped = next((report for report in reports if report.get("interrupted") is not None), None)
+    if stopped is not None:
+        interrupted = {"seed": stopped["seed"], **stopped["interrupted"]}
+    elif seeds is not None and len(reports) < len(seeds):
+        interrupted = {"seed": seeds[len(reports)], "node": None, "step": None, "tick": None}
+    successes = sum(1 for report in finished if report["success"])
+    return {
+        "interrupted": interrupted,
+        "trials": reports,
+        "success_rate": successes / len(finished) if finished else 0.0,
+        "finished": len(finished),
+    }
 
 
-def write_json_atomically(path: str | Path, payload: dict[str, Any]) -> None:
-    """Writes JSON to ``path`` through a temporary file, so a crash never leaves half a file."""
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """A temporary path to write ``path``'s content to (its extension kept, for writers that
+    choose the format by it); renamed to ``path`` when the block ends, removed if it raises.
+
+    The temporary file exists (empty, mode 0644 less the umask) when the block starts.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    handle, temporary = temporary_beside(path, suffix=f".tmp{path.suffix}")
+    os.close(handle)
     try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            json.dump(payload, stream, indent=2)
-            stream.write("\n")
+        yield temporary
         os.replace(temporary, path)
     except BaseException:
-        Path(temporary).unlink(missing_ok=True)
+        temporary.unlink(missing_ok=True)
         raise
+
+
+def write_bytes_atomically(path: str | Path, data: bytes) -> None:
+    """Writes ``data`` to ``path`` through a temporary file, so a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = temporary_beside(path)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+def write_json_atomically(path: str | Path, payload: dict[str, Any], *, indent: int = 2) -> None:
+    """Writes JSON to ``path`` through a temporary file, so a crash never leaves half a file
+    (mode 0644 less the umask)."""
+    write_bytes_atomically(path, (json.dumps(payload, indent=indent) + "\n").encode("utf-8"))

@@ -5,14 +5,17 @@ scripts all run a chain of skills here. The cell is opened once
 (:func:`executive.cell.open.open_cell`); per seed: reset the scene, bind the services (robot,
 the configured scene source, the planner for planned runs), compile the tree,
 ``setup(services=...)``, then tick until the root ends. Planning ticks sleep briefly (the planner works in its thread); execution ticks
-advance the simulator one control step each. A stop request (Ctrl-C, or any caller setting
-``stop_event``) halts the tree between ticks: the running leaf is preempted (an execution
-cancels its robot goal, a plan is abandoned), the robot is stopped, and the report says
-what was interrupted. The success check is always applied for real.
+advance the simulator one control step each. A stop request (Ctrl-C or SIGTERM, or any
+caller setting ``stop_event``) halts the tree between ticks: the running leaf is preempted
+(an execution cancels its robot goal, a plan is abandoned and stops at its next batch), the
+robot is stopped, and the report says what was interrupted. The success check is always
+applied for real. The run log and the video are written to temporary files beside their
+paths and renamed there when the runs end.
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -34,7 +37,7 @@ from executive.success_check import check_success
 from executive.tree import keys
 from executive.tree.compiler import Mode, Recovery, compile_tree
 from executive.tree.records import StepRecord
-from executive.tree.run_log import RunLog, TickWatcher, format_record
+from executive.tree.run_log import RunLog, TickWatcher, format_record, temporary_beside
 from executive.tree.services import TreeServices
 from executive.tree.skill_leaves import PlanSkill
 
@@ -150,9 +153,9 @@ def run_tree_trials(
         if own_pool and pool is not None:
             pool.close()
         if log is not None:
-            log.close()
+            log.close()  # renamed to its path only now (a killed run leaves no half log there)
         if video is not None:
-            video[0].close()
+            _close_video(video, options.video_path)
         if session is not None:
             session.close()
     return reports
@@ -210,10 +213,27 @@ def run_on_session(
 
 
 def _open_video(cell: LoadedCell, path: Path, session: CellSession):
+    """``(writer, camera)``; the writer writes a temporary file beside ``path``
+    (:func:`_close_video` renames it)."""
     from executive.tree.video import CameraVideo
 
     camera = next((c for c in cell.config.cameras if c.name == VIDEO_CAMERA), cell.config.cameras[0])
-    return CameraVideo(path, *camera.resolution_px), session.cameras[camera.name]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = temporary_beside(path, suffix=f".tmp{path.suffix or '.mp4'}")
+    os.close(handle)
+    try:
+        writer = CameraVideo(temporary, *camera.resolution_px)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    return writer, session.cameras[camera.name]
+
+
+def _close_video(video, path: Path) -> None:
+    """Finishes the video and renames it to ``path``."""
+    writer = video[0]
+    writer.close()
+    os.replace(writer.path, path)
 
 
 def _run_one(cell, session, services, planner, seed, options: RunOptions, log, video) -> dict[str, Any]:
@@ -241,26 +261,33 @@ def _run_one(cell, session, services, planner, seed, options: RunOptions, log, v
     next_frame_s = 0.0
     interrupted = None
     tick = 0
-    while root.status not in (Status.SUCCESS, Status.FAILURE):
-        if options.stop_event.is_set():
-            interrupted = _interrupt(tree, services, tick)
+    try:
+        while root.status not in (Status.SUCCESS, Status.FAILURE):
+            if options.stop_event.is_set():
+                interrupted = _interrupt(tree, services, tick)
+                changes, written = watcher.changes()
+                _publish(log, emit, tick, started, services, changes, written)
+                break
+            tick += 1
+            tree.tick()
             changes, written = watcher.changes()
             _publish(log, emit, tick, started, services, changes, written)
-            break
-        tick += 1
-        tree.tick()
-        changes, written = watcher.changes()
-        _publish(log, emit, tick, started, services, changes, written)
-        if video is not None:
-            robot_time_s = services.robot_state().time_s
-            if robot_time_s >= next_frame_s:
-                writer, camera = video
-                writer.add(camera.capture())
-                next_frame_s = robot_time_s + 1.0 / writer.fps
-        tip = tree.tip()
-        if isinstance(tip, PlanSkill) and tip.status == Status.RUNNING:
-            # Nothing moves while the planner thinks: do not spin a core on empty ticks.
-            options.stop_event.wait(PLAN_POLL_PERIOD_S)
+            if video is not None:
+                robot_time_s = services.robot_state().time_s
+                if robot_time_s >= next_frame_s:
+                    writer, camera = video
+                    writer.add(camera.capture())
+                    next_frame_s = robot_time_s + 1.0 / writer.fps
+            tip = tree.tip()
+            if isinstance(tip, PlanSkill) and tip.status == Status.RUNNING:
+                # Nothing moves while the planner thinks: do not spin a core on empty ticks.
+                options.stop_event.wait(PLAN_POLL_PERIOD_S)
+    except BaseException:
+        # Leaving without a stop (a second Ctrl-C, an error): no plan of this tree is wanted.
+        for node in root.iterate():
+            if isinstance(node, PlanSkill):
+                node.abandon()
+        raise
     report = _report(cell, session, planner, seed, root, started, interrupted)
     end_record = {
         "event": "end",

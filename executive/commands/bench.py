@@ -10,6 +10,8 @@ from pathlib import Path
 from executive.commands.common import (
     EXIT_BAD_INPUT,
     EXIT_SUCCESS,
+    Output,
+    claim_outputs,
     non_negative_int,
     positive_int,
     print_problems,
@@ -57,6 +59,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``executive bench control``: the output checked first (exit 2), then the benchmark."""
+    claim = claim_outputs(Output("--json", args.json))
+    if claim is None:
+        return EXIT_BAD_INPUT
+    with claim:
+        return _bench(args)
+
+
+def _bench(args: argparse.Namespace) -> int:
     from executive.cell.control_benchmark import METHODS, markdown, run_control, summarise
     from executive.cell.open import UnsupportedCellError
 

@@ -6,7 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, non_negative_int, positive_int
+from executive.commands.common import (
+    EXIT_BAD_INPUT,
+    EXIT_SUCCESS,
+    Output,
+    claim_outputs,
+    non_negative_int,
+    positive_int,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,6 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # A folder (resumed if it exists), checked before the simulator starts.
+    if claim_outputs(Output("--out", args.out, directory=True)) is None:
+        return EXIT_BAD_INPUT
     from executive.collect import CollectionError, collect
 
     try:

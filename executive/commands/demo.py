@@ -10,6 +10,8 @@ from executive.commands.common import (
     EXIT_BAD_INPUT,
     EXIT_SUCCESS,
     EXIT_TASK_FAILED,
+    Output,
+    claim_outputs,
     load_supported_cell,
     non_negative_int,
 )
@@ -32,6 +34,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``executive demo record``: the output checked first (exit 2), then the recording."""
+    claim = claim_outputs(Output("--out", args.out))
+    if claim is None:
+        return EXIT_BAD_INPUT
+    with claim:
+        return _record(args)
+
+
+def _record(args: argparse.Namespace) -> int:
     from executive.config.demonstrations import write_demonstration
     from executive.demonstration_recording import RecordingError, record_demonstration
     from skills.parameter_spaces import ParameterError, ParameterSpace

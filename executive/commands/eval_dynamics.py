@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, positive_int
+from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, Output, claim_outputs, positive_int
 from executive.config.loading import CHECKPOINT_DIR
 
 DEFAULT_CHECKPOINT_DIR = CHECKPOINT_DIR
@@ -34,10 +34,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
+    """``executive eval-dynamics``: the outputs checked first (exit 2), then the evaluation."""
+    if args.figure is not None and not _writable_image(args.figure):
+        print(f"error: --figure: {args.figure}: give an image file name, e.g. figure.png", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    claim = claim_outputs(
+        Output("--json", args.json),
+        Output("--figure", args.figure),
+        # The record merges under its own lock (models.dynamics.test_errors): two
+        # evaluations recording at once both land, so it is not claimed here.
+        Output("--record", args.record, lock=False),
+    )
+    if claim is None:
+        return EXIT_BAD_INPUT
+    with claim:
+        return _run(args)
 
+
+def _writable_image(path: Path) -> bool:
+    """Whether Pillow writes an image format with ``path``'s extension."""
+    from PIL import Image
+
+    Image.init()
+    format_name = Image.registered_extensions().get(path.suffix.lower())
+    return format_name is not None and format_name in Image.SAVE
+
+
+def _run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from executive.cell.report import atomic_output, write_json_atomically
     from models.dynamics.dataset import DatasetError, load_dataset
     from models.dynamics.evaluation import episode_errors, paired_bootstrap, static_errors, summarise
     from models.dynamics.training import TrainingError, load_model
@@ -91,8 +117,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         payload = {name: row for name, row in summary.items()}
         payload["paired_bootstrap"] = comparisons
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+        write_json_atomically(args.json, payload)
     if args.record:
         from models.dynamics.test_errors import record_test_errors
 
@@ -107,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     if args.figure:
         from models.dynamics.figures import prediction_figure
 
-        prediction_figure(models, episodes[: args.figure_episodes], args.figure)
+        with atomic_output(args.figure) as temporary:
+            prediction_figure(models, episodes[: args.figure_episodes], temporary)
         print(f"figure written to {args.figure}")
     return EXIT_SUCCESS

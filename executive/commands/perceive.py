@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from executive.commands.common import EXIT_BAD_INPUT, non_negative_int, print_problems
+from executive.commands.common import EXIT_BAD_INPUT, Output, claim_outputs, non_negative_int, print_problems
 from executive.config.loading import ConfigError, load_cell
 
 
@@ -25,11 +25,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from executive.perceive import command_perceive as perceive
-
-    try:
-        cell = load_cell(args.cell)
-    except ConfigError as error:
-        print_problems(error)
+    claim = claim_outputs(
+        Output("--json", args.json), Output("--save-images", args.save_images, directory=True)
+    )
+    if claim is None:
         return EXIT_BAD_INPUT
-    return perceive(cell, args.seed, args.save_images, args.json, args.db)
+    with claim:
+        from executive.perceive import command_perceive as perceive
+
+        try:
+            cell = load_cell(args.cell)
+        except ConfigError as error:
+            print_problems(error)
+            return EXIT_BAD_INPUT
+        return perceive(cell, args.seed, args.save_images, args.json, args.db)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from executive.commands.common import EXIT_BAD_INPUT, print_problems
+from executive.commands.common import EXIT_BAD_INPUT, Output, claim_outputs, print_problems
 from executive.config.loading import ConfigError, load_cell
 
 
@@ -24,6 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if claim_outputs(Output("--out", args.out, directory=True)) is None:
+        return EXIT_BAD_INPUT
     from executive.perceive import command_build_database
 
     try:

@@ -9,8 +9,15 @@ from typing import Any
 
 from executive.commands.common import (
     EXIT_BAD_INPUT,
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
     EXIT_SUCCESS,
     EXIT_TASK_FAILED,
+    SEED_LIMIT,
+    Output,
+    claim_outputs,
+    exit_code_of_signal,
+    exit_now_if_the_command,
     non_negative_int,
     positive_int,
     print_problems,
@@ -56,9 +63,62 @@ def _step_table(report: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``executive run``: outputs claimed first (exit 2 before any work), then the run.
+
+    Stopped by SIGINT or SIGTERM: 130 or 143, once the report and the log are written.
+    """
+    try:
+        claim = claim_outputs(
+            Output("--report", args.report), Output("--log", args.log), Output("--video", args.video)
+        )
+        if claim is None:
+            return EXIT_BAD_INPUT
+        with claim:
+            code = _run(args)
+    except KeyboardInterrupt:  # before the handlers are in place, or while the locks go
+        print("interrupted", file=sys.stderr)
+        code = EXIT_SIGINT
+    if code in (EXIT_SIGINT, EXIT_SIGTERM):
+        exit_now_if_the_command(code)
+    return code
+
+
+def _run(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    stop_event = threading.Event()
+    stop_signals: list[int] = []  # the signals received, in order
+
+    def request_stop(signum, frame) -> None:
+        stop_signals.append(signum)
+        if stop_event.is_set():
+            raise KeyboardInterrupt  # a second Ctrl-C (or SIGTERM): stop at once
+        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        print(
+            f"interrupt ({name}): halting the tree after this tick (Ctrl-C again to quit at once)",
+            file=sys.stderr,
+            flush=True,
+        )
+        stop_event.set()
+
+    # SIGTERM (a supervisor's stop) as Ctrl-C: the tree halts, the robot goal is cancelled,
+    # the report and the log are written, and the exit code says which signal (130, 143).
+    previous = {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = _run_until_stopped(args, stop_event)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        code = None
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    if code is None:  # quit at once: the signal that did it
+        return exit_code_of_signal(stop_signals[-1]) if stop_signals else EXIT_SIGINT
+    return exit_code_of_signal(stop_signals[0]) if stop_signals else code
+
+
+def _run_until_stopped(args: argparse.Namespace, stop_event) -> int:
     import py_trees
 
     from executive.cell.open import UnsupportedCellError
@@ -73,13 +133,24 @@ def run(args: argparse.Namespace) -> int:
         print_problems(error)
         return EXIT_BAD_INPUT
     seed = cell.config.seed if args.seed is None else args.seed
-    seeds = [seed + offset for offset in range(args.trials or 1)]
+    trials = args.trials or 1
+    if seed + trials - 1 >= SEED_LIMIT:
+        given = "--seed" if args.seed is not None else f"{cell.path}: seed"
+        print(
+            f"error: {given} {seed} with --trials {trials} runs seeds up to {seed + trials - 1}, "
+            f"outside 0..{SEED_LIMIT - 1}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    seeds = [seed + offset for offset in range(trials)]
     mode = "heuristic" if args.heuristic else "planned"
     print(f"compiled tree ({mode}):")
     print(py_trees.display.ascii_tree(compile_tree(cell.config, mode=mode)))
 
     def show(report: dict[str, Any]) -> None:
         verdict = "SUCCESS" if report["success"] else "FAILED"
+        if report["interrupted"] is not None:
+            verdict = "INTERRUPTED"
         print(f"{report['cell']} seed {report['seed']}: {verdict} ({report['duration_s']:.2f} s)")
         print(_step_table(report))
         print(_object_table(report))
@@ -90,14 +161,6 @@ def run(args: argparse.Namespace) -> int:
 
     from executive.backends.session import SceneError, SimulationError
 
-    stop_event = threading.Event()
-
-    def request_stop(signum, frame) -> None:
-        if stop_event.is_set():
-            raise KeyboardInterrupt  # a second Ctrl-C: stop at once
-        print("interrupt: halting the tree after this tick (Ctrl-C again to quit at once)", file=sys.stderr)
-        stop_event.set()
-
     options = RunOptions(
         heuristic=args.heuristic,
         log_path=args.log,
@@ -106,7 +169,6 @@ def run(args: argparse.Namespace) -> int:
         on_line=lambda line: print(line, flush=True),
         on_report=show,
     )
-    previous_handler = signal.signal(signal.SIGINT, request_stop)
     try:
         reports = run_tree_trials(cell, seeds, options)
     except UnsupportedCellError as error:
@@ -122,19 +184,28 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {cell.path}: simulation: {error}", file=sys.stderr)
         return EXIT_TASK_FAILED
     finally:
-        signal.signal(signal.SIGINT, previous_handler)
         from executive.tree.skill_leaves import wait_for_abandoned_plans
 
         if wait_for_abandoned_plans():  # else the process can abort at exit (exit 134)
-            print("waited for an abandoned plan to reach its time limit", file=sys.stderr)
+            print("waited for an abandoned plan to stop", file=sys.stderr)
     if not reports:
         print("interrupted before the first run", file=sys.stderr)
         return EXIT_TASK_FAILED
-    payload = trials_report(reports) if args.trials else reports[0]
+    payload = trials_report(reports, seeds) if args.trials else reports[0]
     if args.trials:
-        print(
-            f"success rate: {payload['success_rate']:.2f} over {len(reports)} seeds ({seeds[0]}..{seeds[len(reports) - 1]})"
-        )
+        finished = payload["finished"]
+        if payload["interrupted"] is not None:
+            where = payload["interrupted"]
+            print(
+                f"interrupted: seed {where['seed']}"
+                + (f" in {where['node']}" if where["node"] else " (before it started)")
+                + f"; {finished} of {len(seeds)} trials finished"
+            )
+        if finished:
+            print(
+                f"success rate: {payload['success_rate']:.2f} over {finished} seeds "
+                f"({seeds[0]}..{seeds[finished - 1]})"
+            )
     if args.report:
         write_json_atomically(args.report, payload)
         print(f"report written to {args.report}")

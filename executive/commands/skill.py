@@ -11,6 +11,8 @@ from executive.commands.common import (
     EXIT_BAD_INPUT,
     EXIT_SUCCESS,
     EXIT_TASK_FAILED,
+    Output,
+    claim_outputs,
     load_supported_cell,
     non_negative_int,
 )
@@ -46,6 +48,21 @@ def _pose_rows(scene) -> list[dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``executive skill``: the arguments and the output checked first (exit 2), then the run."""
+    if args.params is not None and not args.params.strip():
+        print(
+            "error: --params: empty; give NAME=VALUE,... (e.g. x_m=0,y_m=-0.15,d_m=0.08) or use --heuristic",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    claim = claim_outputs(Output("--report", args.report))
+    if claim is None:
+        return EXIT_BAD_INPUT
+    with claim:
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from executive.cell.report import write_json_atomically
     from skills.parameter_spaces import ParameterError
 
@@ -73,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     with open_cell(cell, seed) as session:
         skills = CellSkills(cell, session.robot, session.perceive)
         try:
-            parameters = skills.space(args.skill).parse(args.params) if args.params else None
+            parameters = skills.space(args.skill).parse(args.params) if args.params is not None else None
         except ParameterError as error:
             print(f"error: --params: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT

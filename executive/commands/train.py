@@ -6,7 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, non_negative_int, positive_int
+from executive.commands.common import (
+    EXIT_BAD_INPUT,
+    EXIT_SUCCESS,
+    Output,
+    claim_outputs,
+    non_negative_int,
+    positive_int,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -54,6 +61,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``executive train``: the checkpoint path checked first (exit 2), then the training."""
+    if args.out.suffix == ".json":
+        print(
+            f"error: --out: {args.out}: give a checkpoint path (.pt); its figures go beside it as .json",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    claim = claim_outputs(
+        Output("--out", args.out),
+        Output("--out (its .json figures)", args.out.with_suffix(".json"), lock=False),
+    )
+    if claim is None:
+        return EXIT_BAD_INPUT
+    with claim:
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import os
+
+    from executive.cell.report import atomic_output
     from models.dynamics.dataset import DatasetError
     from models.dynamics.training import TrainingError, train
 
@@ -71,19 +99,16 @@ def run(args: argparse.Namespace) -> int:
     if args.no_object_pooling:
         overrides["object_pooling"] = False
     try:
-        figures = train(
-            args.data,
-            skill=args.skill,
-            kind=args.model,
-            out=args.out,
-            epochs=args.epochs,
-            seed=args.seed,
-            time_budget_s=args.time_budget_s,
-            max_steps=args.max_steps,
-            max_episodes=args.max_episodes,
-            mode=args.mode,
-            **overrides,
-        )
+        # Both files are written beside their paths and renamed there at the end: a failed or
+        # interrupted training leaves the previous checkpoint (if any) as it was.
+        with atomic_output(args.out) as temporary:
+            figures_temporary = temporary.with_suffix(".json")
+            try:
+                figures = _train(train, args, temporary, overrides)
+                os.replace(figures_temporary, args.out.with_suffix(".json"))
+            except BaseException:
+                figures_temporary.unlink(missing_ok=True)
+                raise
     except (DatasetError, TrainingError) as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -92,3 +117,19 @@ def run(args: argparse.Namespace) -> int:
         f"best validation loss {figures['best_validation_loss']:.4f}; checkpoint {args.out}"
     )
     return EXIT_SUCCESS
+
+
+def _train(train, args: argparse.Namespace, out, overrides: dict) -> dict:
+    return train(
+        args.data,
+        skill=args.skill,
+        kind=args.model,
+        out=out,
+        epochs=args.epochs,
+        seed=args.seed,
+        time_budget_s=args.time_budget_s,
+        max_steps=args.max_steps,
+        max_episodes=args.max_episodes,
+        mode=args.mode,
+        **overrides,
+    )

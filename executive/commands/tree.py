@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, print_problems
+from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, Output, claim_outputs, print_problems
 from executive.config.loading import ConfigError, load_cell
 
 
@@ -22,17 +22,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        cell = load_cell(args.cell)
+    except ConfigError as error:
+        print_problems(error)
+        return EXIT_BAD_INPUT
+    out = None
+    if args.format == "png":  # only a png is written
+        out = args.out or Path(f"{cell.config.cell_id}_tree.png")
+    claim = claim_outputs(Output("--out", out))
+    if claim is None:
+        return EXIT_BAD_INPUT
+    with claim:
+        return _show(args, cell, out)
+
+
+def _show(args: argparse.Namespace, cell, out: Path | None) -> int:
     import shutil
 
     import py_trees
 
     from executive.tree.compiler import compile_tree
 
-    try:
-        cell = load_cell(args.cell)
-    except ConfigError as error:
-        print_problems(error)
-        return EXIT_BAD_INPUT
     root = compile_tree(cell.config, mode="heuristic" if args.heuristic else "planned")
     if args.format == "ascii":
         print(py_trees.display.ascii_tree(root), end="")
@@ -53,8 +64,9 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
-    out = args.out or Path(f"{cell.config.cell_id}_tree.png")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    graph.write_png(str(out))
+    from executive.cell.report import atomic_output
+
+    with atomic_output(out) as temporary:
+        graph.write_png(str(temporary))
     print(f"tree written to {out}")
     return EXIT_SUCCESS

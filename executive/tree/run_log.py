@@ -19,6 +19,8 @@ Log lines (JSON objects, one per line, each with ``event``):
 from __future__ import annotations
 
 import json
+import os
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -113,13 +115,41 @@ class TickWatcher(py_trees.visitors.VisitorBase):
 _UNSET = object()
 
 
+OUTPUT_MODE = 0o644  # files a run writes: 0644 less the umask (the kernel applies it)
+
+
+def temporary_beside(path: str | Path, *, suffix: str = ".tmp") -> tuple[int, Path]:
+    """A new, empty temporary file in ``path``'s folder, for a write that ends in ``os.replace``.
+
+    Named ``.NAME.RANDOM`` + ``suffix`` (hidden; a writer that picks its format by the file's
+    extension gets ``suffix`` = the extension), created exclusively with mode 0644 less the
+    umask (``tempfile.mkstemp`` would make it 0600, and ``os.replace`` keeps the mode).
+
+    Returns:
+        The open file descriptor (write-only) and the temporary path.
+    """
+    path = Path(path)
+    while True:
+        temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}{suffix}")
+        try:
+            return os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, OUTPUT_MODE), temporary
+        except FileExistsError:
+            continue
+
+
 class RunLog:
-    """Writes a run log (JSON lines), flushing each line so a crash keeps what happened."""
+    """Writes a run log (JSON lines), flushing each line so a crash keeps what happened.
+
+    The lines go to a temporary file beside ``path`` (:func:`temporary_beside`), renamed to
+    ``path`` by :meth:`close`: a run killed outright leaves no half-written log under the
+    final name (its lines stay in the hidden ``.NAME.*.tmp`` file).
+    """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream: IO[str] = self.path.open("w", encoding="utf-8")
+        handle, self.temporary = temporary_beside(self.path)
+        self._stream: IO[str] = os.fdopen(handle, "w", encoding="utf-8")
 
     def write(self, record: dict[str, Any]) -> None:
         """Appends one record."""
@@ -127,8 +157,15 @@ class RunLog:
         self._stream.flush()
 
     def close(self) -> None:
-        """Closes the file."""
-        self._stream.close()
+        """Closes the file and renames it to ``path`` (idempotent)."""
+        if self._stream.closed:
+            return
+        try:
+            self._stream.flush()
+            os.fsync(self._stream.fileno())
+        finally:
+            self._stream.close()
+        os.replace(self.temporary, self.path)
 
 
 def read_log(path: str | Path) -> Iterator[dict[str, Any]]:

@@ -1,7 +1,8 @@
 """The leaves of one skill attempt: PerceiveScene -> PlanSkill -> ExecuteSkill -> VerifySkill.
 
 None of them blocks a tick. Planning runs in a worker thread that ``initialise`` starts and
-``update`` polls; execution sends its goal in ``initialise``, polls the robot once per
+``update`` polls (``terminate`` on preemption sets the thread's stop flag: the plan stops at
+its next batch, :class:`PlanThread`); execution sends its goal in ``initialise``, polls the robot once per
 ``update`` and cancels the goal in ``terminate`` when preempted (new status INVALID).
 """
 
@@ -27,16 +28,49 @@ WALL_TIMEOUT_FACTOR = 3.0  # wall-clock watchdog: this many times T_skl plus ...
 WALL_TIMEOUT_MARGIN_S = 10.0  # ... this, for a robot whose clock stops (a real arm that hangs)
 
 
+class PlanThread(threading.Thread):
+    """A planning thread with a stop flag: ``stop_event`` (a :class:`threading.Event`), set
+    when its plan is abandoned.
+
+    A planner running in it checks the flag between batches and stops
+    (:func:`models.planning.planner.plan` reads ``threading.current_thread().stop_event``
+    when it is given no ``stop`` of its own): the tree needs no import of the planner, nor
+    the planner of the tree.
+    """
+
+    def __init__(self, target, name: str, stop_event: threading.Event):
+        super().__init__(target=target, name=name, daemon=True)
+        self.stop_event = stop_event
+
+
 _PLAN_THREADS: set[threading.Thread] = set()
 
 
+def stop_abandoned_plans() -> int:
+    """Sets the stop flag of every planning thread still running; returns how many.
+
+    Call when no plan's result is wanted any more (the runs are over): each stops at its
+    next batch.
+    """
+    alive = [thread for thread in _PLAN_THREADS if thread.is_alive()]
+    for thread in alive:
+        stop_event = getattr(thread, "stop_event", None)
+        if stop_event is not None:
+            stop_event.set()
+    return len(alive)
+
+
 def wait_for_abandoned_plans(timeout_s: float = 120.0) -> int:
-    """Joins planning threads still running (abandoned plans); returns how many were waited for.
+    """Stops and joins planning threads still running (abandoned plans); returns how many were
+    waited for.
 
     Call before the process exits: a daemon thread still inside torch when the interpreter
     shuts down aborts the process ("terminate called without an active exception", exit
-    134) after the report was written. A plan ends by its own time limit.
+    134) after the report was written. A plan stops at its next batch once its stop flag is
+    set (:func:`stop_abandoned_plans`), so this returns within about one batch; a function
+    that ignores the flag ends by its own time limit (or ``timeout_s``).
     """
+    stop_abandoned_plans()
     alive = [thread for thread in _PLAN_THREADS if thread.is_alive()]
     deadline = time.monotonic() + timeout_s
     for thread in alive:
@@ -45,12 +79,13 @@ def wait_for_abandoned_plans(timeout_s: float = 120.0) -> int:
     return len(alive)
 
 
-def start_in_thread(function, *args: Any, name: str) -> Future:
-    """Runs ``function(*args)`` in a daemon thread; its result arrives in the returned future.
+def start_in_thread(function, *args: Any, name: str, stop_event: threading.Event | None = None) -> Future:
+    """Runs ``function(*args)`` in a daemon :class:`PlanThread`; its result arrives in the
+    returned future.
 
-    NB: a daemon thread, not a ThreadPoolExecutor: a preempted plan cannot be stopped
-    mid-batch, and a pool's worker would hold up the interpreter's exit until it finished.
-    The abandoned result is dropped.
+    ``stop_event``: the thread's stop flag (a new one if None); set it to abandon the plan.
+    NB: a daemon thread, not a ThreadPoolExecutor: a pool's worker would hold up the
+    interpreter's exit until it finished. The abandoned result is dropped.
     """
     future: Future = Future()
 
@@ -62,7 +97,7 @@ def start_in_thread(function, *args: Any, name: str) -> Future:
         except BaseException as error:  # noqa: BLE001 - handed to the leaf, which fails
             future.set_exception(error)
 
-    thread = threading.Thread(target=work, name=name, daemon=True)
+    thread = PlanThread(work, name, stop_event or threading.Event())
     _PLAN_THREADS.add(thread)
     thread.start()
     return future
@@ -113,6 +148,7 @@ class PlanSkill(CellLeaf):
         )
         self.request = request
         self._future: Future | None = None
+        self._stop: threading.Event | None = None
         self._started_s = 0.0
 
     def initialise(self) -> None:
@@ -126,8 +162,14 @@ class PlanSkill(CellLeaf):
             scene = self.read(keys.SCENE)
             # A different seed per attempt: a re-plan must not repeat the plan that failed.
             seed = self.services.seed + PLAN_SEED_STRIDE * max(0, self.record().attempts - 1)
+            self._stop = threading.Event()
             self._future = start_in_thread(
-                self.services.plan, self.request, scene, seed, name=f"plan {self.request.skill}"
+                self.services.plan,
+                self.request,
+                scene,
+                seed,
+                name=f"plan {self.request.skill}",
+                stop_event=self._stop,
             )
 
     def update(self) -> Status:
@@ -148,14 +190,23 @@ class PlanSkill(CellLeaf):
         return self._succeed(self._future.result())
 
     def terminate(self, new_status: Status) -> None:
-        """Called when the leaf ends or is preempted: abandons an unfinished plan.
+        """Called when the leaf ends or is preempted: abandons an unfinished plan (sets its
+        stop flag: the planner stops at its next batch).
 
         Must never wait for the planning thread.
         """
         if new_status == Status.INVALID and self._future is not None and not self._future.done():
+            if self._stop is not None:
+                self._stop.set()
             self._future.cancel()
             self.feedback_message = "planning abandoned (preempted)"
-        self._future = None
+        self._future, self._stop = None, None
+
+    def abandon(self) -> None:
+        """Sets the stop flag of an unfinished plan (the tree is left without preempting this
+        leaf, e.g. on an error); the plan stops at its next batch. Never waits."""
+        if self._stop is not None and self._future is not None and not self._future.done():
+            self._stop.set()
 
     def _succeed(self, planned: PlannedParameters) -> Status:
         self.write(keys.STEP_PARAMETERS.of(self.step), planned)

@@ -13,12 +13,20 @@ With a prior (the heuristic), the best candidate replaces it only if the model p
 gain larger than its trust margin; with a :class:`SecondOpinion`, a second, independently
 trained model must predict a gain larger than its own margin too (a two-model committee:
 where two models disagree on which candidate is better, neither prediction is trusted).
+
+Stopping: a plan checks its stop flag (``plan(stop=...)``, by default the flag of the thread
+it runs in, ``threading.current_thread().stop_event``, which the behavior tree's planning
+threads have) before each batch, and while it waits for a rollout worker; once it is set the
+plan raises :class:`PlanStopped` (within about 50 ms while it waits on a worker, else at the
+end of the batch it is scoring in this process).
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -33,6 +41,24 @@ from models.planning.optimisers import Budget, Descent, Prior, descend_by_rule, 
 from models.planning.rollout_pool import RolloutPool, RolloutPoolError
 
 LOG = logging.getLogger(__name__)
+
+Stop = threading.Event | Callable[[], bool]
+"""A plan's stop flag: an event, or a callable that says whether to stop."""
+
+
+class PlanStopped(RuntimeError):
+    """The plan's stop flag was set: it stopped between batches, with no result."""
+
+
+def stop_check(stop: Stop | None = None) -> Callable[[], bool]:
+    """``stop`` as a callable; None: the calling thread's ``stop_event`` (never, without one)."""
+    if stop is None:
+        stop = getattr(threading.current_thread(), "stop_event", None)
+    if stop is None:
+        return lambda: False
+    if hasattr(stop, "is_set"):
+        return stop.is_set
+    return stop
 
 
 @dataclass(frozen=True)
@@ -113,14 +139,29 @@ class _Scorer:
         pool: RolloutPool | None,
         watched=None,
         budget: Budget | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
     ):
         self.model, self.problem, self.watched = model, problem, watched
         self.budget = budget or Budget()
         self.pool = pool if pool is not None and pool.accepts(model) else None
         self.prefix_cache: dict = {}
         self.watched_cost: float | None = None
+        self.should_stop = should_stop
+
+    def check_stop(self) -> None:
+        """Raises :class:`PlanStopped` once the plan's stop flag is set."""
+        if self.should_stop():
+            raise PlanStopped("the plan was stopped (its stop flag is set)")
+
+    def _pool_failed(self, error: RolloutPoolError, fallback: str) -> None:
+        """A pool call failed: the plan stops if it was asked to (a pool closed or a wait cut
+        short on purpose is no failure to report), else it goes on in this process."""
+        if self.should_stop():
+            raise PlanStopped("the plan was stopped (its stop flag is set)") from None
+        LOG.warning("%s; %s in the planning process", error, fallback)
 
     def __call__(self, normalised: torch.Tensor) -> torch.Tensor:
+        self.check_stop()
         costs = self._costs(normalised)
         if self.watched_cost is None and self.watched is not None and len(normalised):
             if torch.equal(normalised[0].detach(), self.watched):
@@ -130,26 +171,29 @@ class _Scorer:
     def predict(self, physical: dict[str, float]) -> torch.Tensor:
         """:func:`predict` of ``physical``, in the pool's first worker if there is one (it
         holds the plan's shared prefix and its kernels)."""
+        self.check_stop()
         if self.pool is not None and not self.pool.closed:
             try:
-                return self.pool.predict(self.model, self.problem, physical)
+                return self.pool.predict(self.model, self.problem, physical, stop=self.should_stop)
             except RolloutPoolError as error:
-                LOG.warning("%s; predicting in the planning process", error)
+                self._pool_failed(error, "predicting")
         return predict(self.model, self.problem, physical, self.prefix_cache)
 
     def descend(self, starts: torch.Tensor, steps: int, learning_rate: float, time_left_s: float) -> Descent:
         """Gradient descent's descent (:func:`models.planning.optimisers.descend_by_rule`, by the
         budget's step rule): split between the pool's workers if there is one (the same
         steps), else in this process."""
+        self.check_stop()
         deadline = time.perf_counter() + time_left_s
         rule, trials = self.budget.step_rule, self.budget.line_search_trials
         if self.pool is not None and not self.pool.closed:
             try:
                 return self.pool.descend(
-                    self.model, self.problem, starts, steps, learning_rate, time_left_s, rule, trials
-                )
+                    self.model, self.problem, starts, steps, learning_rate, time_left_s, rule, trials,
+                    stop=self.should_stop,
+                )  # fmt: skip
             except RolloutPoolError as error:
-                LOG.warning("%s; descending in the planning process", error)
+                self._pool_failed(error, "descending")
         return descend_by_rule(
             self, starts, steps, learning_rate, deadline - time.perf_counter(), rule, trials
         )
@@ -158,9 +202,9 @@ class _Scorer:
         pool = self.pool
         if pool is not None and not pool.closed and not torch.is_grad_enabled():
             try:
-                return pool.costs(self.model, self.problem, normalised)
+                return pool.costs(self.model, self.problem, normalised, stop=self.should_stop)
             except RolloutPoolError as error:
-                LOG.warning("%s; scoring in the planning process", error)
+                self._pool_failed(error, "scoring")
         return candidate_costs(self.model, self.problem, normalised, self.prefix_cache)
 
 
@@ -174,6 +218,7 @@ def plan(
     prior: Prior | None = None,
     second_opinion: SecondOpinion | None = None,
     pool: RolloutPool | None = None,
+    stop: Stop | None = None,
 ) -> Plan:
     """Searches the skill's parameters whose predicted outcome best matches the goal.
 
@@ -187,12 +232,18 @@ def plan(
     for bit, so the same plan), run gradient descent's descent there (its starts split
     between the workers: :meth:`_Scorer.descend`), and predict the chosen outcome there; the
     second opinion (2 candidates) stays in this process. The prior's cost comes from the
-    search's first batch (:class:`_Scorer`).
+    search's first batch (:class:`_Scorer`). ``stop``: checked before each batch and while a
+    worker scores one (None: the calling thread's ``stop_event``, if it has one; see the
+    module docstring).
+
+    Raises:
+        PlanStopped: The stop flag was set before the plan ended.
     """
     started = time.perf_counter()
     generator = torch.Generator().manual_seed(seed)
     centre = None if prior is None else prior.centre.to(torch.float64)
-    score = _Scorer(model, problem, pool, watched=centre, budget=budget)
+    score = _Scorer(model, problem, pool, watched=centre, budget=budget, should_stop=stop_check(stop))
+    score.check_stop()
     result = optimise(
         optimiser,
         score,
@@ -212,6 +263,7 @@ def plan(
         if cost > prior_cost - prior.margin:
             chosen, cost, kept_prior = prior.centre, prior_cost, True
     second_opinion_gain, vetoed = None, False
+    score.check_stop()
     if prior is not None and not kept_prior and second_opinion is not None:
         pair = torch.stack([chosen, prior.centre]).to(torch.float64)
         with torch.no_grad():

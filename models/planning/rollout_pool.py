@@ -28,8 +28,16 @@ Failure: a worker's exception comes back as :class:`RolloutPoolError` naming the
 the error; a worker that dies, or does not answer within ``reply_timeout_s``, closes the
 pool (:attr:`RolloutPool.broken`) and raises it too. The planner then scores in-process
 (:func:`models.planning.planner.plan`), so a plan never fails because a worker did. Workers ignore
-SIGINT (the planning process handles it) and exit when the planning process's end of
-their pipe closes, so an interrupted run leaves no process behind.
+SIGINT (the planning process handles it; SIGINT is blocked while they start, so a Ctrl-C
+at that moment reaches neither a forked nor a spawned one) and exit when the planning
+process's end of their pipe closes, so an interrupted run leaves no process behind.
+
+Stopping: ``costs``, ``descend`` and ``predict`` take a ``stop`` callable, checked every
+:data:`STOP_POLL_S` while the workers score; once it says stop they raise
+:class:`RolloutPoolStopped` at once and the pool stays open (the abandoned replies are
+discarded before a worker's next request). :meth:`RolloutPool.close` kills a worker still
+busy with a request instead of waiting for it, and a call cut short by ``close`` says the
+pool was closed, not that its worker "exited".
 """
 
 from __future__ import annotations
@@ -42,7 +50,9 @@ import os
 import pickle
 import signal
 import threading
+import time
 import weakref
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -50,6 +60,7 @@ import torch
 from models.planning.optimisers import Descent, descend_by_rule
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
+STOP_POLL_S = 0.05  # while waiting for a worker, check the caller's stop flag this often
 LOG = logging.getLogger(__name__)
 
 
@@ -79,6 +90,10 @@ class RolloutPoolError(RuntimeError):
     """A worker could not score a batch (its error, its exit or its silence)."""
 
 
+class RolloutPoolStopped(RolloutPoolError):
+    """The caller's stop flag was set while the workers scored: no result, the pool stays open."""
+
+
 def _worker_main(connection, threads: int, inherited=()) -> None:
     """A worker's loop: messages in, replies out, until the pipe closes or ``close``.
 
@@ -88,13 +103,24 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
     """
     for other in inherited:
         other.close()
+    # Ctrl-C reaches the whole process group: the planning process decides (it stops its
+    # plans, then closes the pool). Blocked since the fork (RolloutPool.__init__); ignored now.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     torch.set_num_threads(threads)
     from models.planning.costs import candidate_costs, predict  # imported here: a worker pays it at start
 
     models: collections.OrderedDict[int, Any] = collections.OrderedDict()
     problems: collections.OrderedDict[int, Any] = collections.OrderedDict()
     prefix_caches: dict[tuple[int, int], dict] = {}  # per (model, problem): their shared prefixes
+    try:
+        _serve(connection, models, problems, prefix_caches, candidate_costs, predict)
+    except (BrokenPipeError, EOFError, OSError):
+        return  # the planning process is gone: nobody to answer
+
+
+def _serve(connection, models, problems, prefix_caches, candidate_costs, predict) -> None:
     connection.send(("ready", None))
     while True:
         try:
@@ -147,6 +173,8 @@ def _worker_main(connection, threads: int, inherited=()) -> None:
                 )
             else:
                 connection.send(("error", f"unknown message {kind!r}"))
+        except OSError:
+            raise  # the pipe: handled by the caller
         except Exception as error:  # noqa: BLE001 - every failure goes back to the planner
             connection.send(("error", f"{type(error).__name__}: {error}"))
 
@@ -192,20 +220,33 @@ class RolloutPool:
         self.broken: str | None = None  # why the pool closed itself, if it did
         self._connections = []
         self._processes = []
-        for index in range(workers):
-            parent_end, child_end = context.Pipe()
-            inherited = [*self._connections, parent_end] if start_method == "fork" else []
-            process = context.Process(
-                target=_worker_main,
-                args=(child_end, threads_per_worker, inherited),
-                name=f"rollout-worker-{index}",
-                daemon=True,
-            )
-            process.start()
-            child_end.close()
-            self._connections.append(parent_end)
-            self._processes.append(process)
+        # Workers start with SIGINT blocked (the mask survives fork and exec), so a Ctrl-C
+        # while one starts up reaches it only once it ignores SIGINT; here it waits until the
+        # workers are started.
+        masked = hasattr(signal, "pthread_sigmask")
+        previous_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if masked else None
+        try:
+            for index in range(workers):
+                parent_end, child_end = context.Pipe()
+                inherited = [*self._connections, parent_end] if start_method == "fork" else []
+                process = context.Process(
+                    target=_worker_main,
+                    args=(child_end, threads_per_worker, inherited),
+                    name=f"rollout-worker-{index}",
+                    daemon=True,
+                )
+                process.start()
+                child_end.close()
+                self._connections.append(parent_end)
+                self._processes.append(process)
+        finally:
+            if masked:
+                signal.pthread_sigmask(signal.SIG_SETMASK, previous_mask)
         self._ready = [False] * workers
+        # Per worker, the requests sent and not yet answered (a reply abandoned by a stop
+        # counts until it is discarded); close() kills a worker with any instead of waiting.
+        self._outstanding = [0] * workers
+        self._closing = False
         self._lock = threading.Lock()  # one batch at a time: the pipes carry one conversation
         self._tokens = itertools.count()
         # id(object) -> (weak or strong reference, token); a live reference keeps ids unique.
@@ -214,7 +255,9 @@ class RolloutPool:
         self._sent: list[collections.OrderedDict[int, None]] = [
             collections.OrderedDict() for _ in range(workers)
         ]
-        self._finalizer = weakref.finalize(self, RolloutPool._shutdown, self._connections, self._processes)
+        self._finalizer = weakref.finalize(
+            self, RolloutPool._shutdown, self._connections, self._processes, self._outstanding
+        )
 
     @property
     def workers(self) -> int:
@@ -228,7 +271,9 @@ class RolloutPool:
         self.close()
 
     def close(self) -> None:
-        """Stops the workers (idempotent)."""
+        """Stops the workers (idempotent); one still scoring a request is killed, not waited for."""
+        if self._finalizer.alive:
+            self._closing = True
         self._finalizer()
 
     @property
@@ -253,22 +298,32 @@ class RolloutPool:
                 self._expect(index, "ready")
                 self._ready[index] = True
 
-    def costs(self, model: torch.nn.Module, problem, normalised: torch.Tensor) -> torch.Tensor:
+    def costs(
+        self,
+        model: torch.nn.Module,
+        problem,
+        normalised: torch.Tensor,
+        *,
+        stop: Callable[[], bool] | None = None,
+    ) -> torch.Tensor:
         """:func:`models.planning.costs.candidate_costs` of ``normalised`` (B, D), split between
         the workers; (B,) costs, bit-identical to scoring in this process.
 
+        ``stop``: checked every :data:`STOP_POLL_S` while the workers score.
+
         Raises:
+            RolloutPoolStopped: ``stop`` said stop (the pool stays open).
             RolloutPoolError: The pool is closed, the model cannot be sent to a process
                 (a ``torch.compile``d one), or a worker failed; the last closes the pool.
         """
         with self._lock:
-            return self._costs(model, problem, normalised)
+            return self._costs(model, problem, normalised, stop)
 
-    def _costs(self, model: torch.nn.Module, problem, normalised: torch.Tensor) -> torch.Tensor:
-        return torch.cat(self._scatter("costs", model, problem, normalised))
+    def _costs(self, model: torch.nn.Module, problem, normalised: torch.Tensor, stop=None) -> torch.Tensor:
+        return torch.cat(self._scatter("costs", model, problem, normalised, stop=stop))
 
     def _scatter(
-        self, kind: str, model, problem, rows: torch.Tensor, *arguments, extra_s: float = 0.0
+        self, kind: str, model, problem, rows: torch.Tensor, *arguments, extra_s: float = 0.0, stop=None
     ) -> list:
         """Sends each worker a contiguous share of ``rows`` as a ``kind`` request (with the
         model and the problem first where it lacks them) and gathers the replies in order.
@@ -280,8 +335,8 @@ class RolloutPool:
         payloads: dict[str, bytes] = {}
         for index, share in enumerate(shares):
             self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
-            self._send(index, (kind, model_token, problem_token, share, *arguments))
-        return [self._expect(index, kind, extra_s) for index in range(len(shares))]
+            self._request(index, (kind, model_token, problem_token, share, *arguments))
+        return [self._expect(index, kind, extra_s, stop) for index in range(len(shares))]
 
     def descend(
         self,
@@ -293,6 +348,8 @@ class RolloutPool:
         time_left_s: float,
         step_rule: str = "line_search",
         trials: int = 5,
+        *,
+        stop: Callable[[], bool] | None = None,
     ) -> Descent:
         """:func:`models.planning.optimisers.descend_by_rule` (``step_rule``, ``trials``) on
         :func:`models.planning.costs.candidate_costs` from ``starts`` (S, D), the starts split between
@@ -301,13 +358,13 @@ class RolloutPool:
         every share is cut to the steps all took.
 
         Raises:
-            RolloutPoolError: As :meth:`costs`.
+            RolloutPoolError: As :meth:`costs` (``stop`` too).
         """
         with self._lock:
             # A worker starts no step after time_left_s, and one step is like one batch.
             replies = self._scatter(
                 "descend", model, problem, starts, steps, learning_rate, time_left_s, step_rule, trials,
-                extra_s=time_left_s,
+                extra_s=time_left_s, stop=stop,
             )  # fmt: skip
         taken = min(len(reply.costs) for reply in replies)
         return Descent(
@@ -315,20 +372,27 @@ class RolloutPool:
             torch.cat([reply.points[:taken] for reply in replies], dim=1),
         )
 
-    def predict(self, model: torch.nn.Module, problem, physical: dict[str, float]) -> torch.Tensor:
+    def predict(
+        self,
+        model: torch.nn.Module,
+        problem,
+        physical: dict[str, float],
+        *,
+        stop: Callable[[], bool] | None = None,
+    ) -> torch.Tensor:
         """:func:`models.planning.costs.predict` of one physical parameter vector, in the first
         worker (which holds the plan's shared prefix); (M, P, 3), bit-identical.
 
         Raises:
-            RolloutPoolError: As :meth:`costs`.
+            RolloutPoolError: As :meth:`costs` (``stop`` too).
         """
         with self._lock:
             self._check_open()
             model_token = self._token_of_model(model)
             problem_token = self._token_of_problem(problem)
             self._ensure_sent(0, model, model_token, problem, problem_token, {})
-            self._send(0, ("predict", model_token, problem_token, dict(physical)))
-            return self._expect(0, "predict")
+            self._request(0, ("predict", model_token, problem_token, dict(physical)))
+            return self._expect(0, "predict", stop=stop)
 
     def _check_open(self) -> None:
         """Raises :class:`RolloutPoolError` if the pool is closed; waits for its workers' start."""
@@ -370,7 +434,20 @@ class RolloutPool:
         self._problem_tokens.move_to_end(id(problem))
         return entry[1]
 
+    def _request(self, index: int, message) -> None:
+        """Sends a message that the worker answers."""
+        self._send(index, message)
+        self._outstanding[index] += 1
+
+    def _discard_abandoned(self, index: int) -> None:
+        """Reads and drops the replies a stop left unread, so the pipe is in step again."""
+        while self._outstanding[index]:
+            self._expect(index, None)
+
     def _send(self, index: int, message) -> None:
+        # Requests are never pipelined, so a reply still due was abandoned by a stop: read it
+        # first (a worker blocked writing a large reply would not read this message).
+        self._discard_abandoned(index)
         try:
             self._connections[index].send(message)
         except (OSError, ValueError) as error:
@@ -383,19 +460,31 @@ class RolloutPool:
                 else f"could not be reached ({type(error).__name__})",
             )
 
-    def _expect(self, index: int, kind: str, extra_s: float = 0.0):
-        """The payload of worker ``index``'s next reply, which must be ``kind``; any other
-        reply (an error), an exit or silence closes the pool: the pipes are out of step.
-        ``extra_s``: seconds the reply may take beyond ``reply_timeout_s`` (a descent's)."""
+    def _expect(self, index: int, kind: str | None, extra_s: float = 0.0, stop=None):
+        """The payload of worker ``index``'s next reply, which must be ``kind`` (None: any, to
+        discard); any other reply (an error), an exit or silence closes the pool: the pipes
+        are out of step. ``extra_s``: seconds the reply may take beyond ``reply_timeout_s``
+        (a descent's). ``stop``: checked every :data:`STOP_POLL_S`; when it says stop, the
+        reply is left for :meth:`_discard_abandoned` and :class:`RolloutPoolStopped` raised."""
         connection = self._connections[index]
         timeout_s = self.reply_timeout_s + max(0.0, extra_s)
+        deadline = time.monotonic() + timeout_s
         try:
-            if not connection.poll(timeout_s):
-                self._fail(index, f"did not answer within {timeout_s:g} s")
+            while not connection.poll(min(STOP_POLL_S, max(0.0, deadline - time.monotonic()))):
+                if self._closing:
+                    self._fail(index, "")
+                if stop is not None and stop():
+                    raise RolloutPoolStopped(f"stopped while rollout worker {index} was scoring")
+                if time.monotonic() >= deadline:
+                    self._fail(index, f"did not answer within {timeout_s:g} s")
             reply_kind, payload = connection.recv()
         except (EOFError, OSError):
             self._processes[index].join(timeout=1.0)
             self._fail(index, f"exited (exit code {self._processes[index].exitcode})")
+        if kind != "ready":  # the one message a worker sends unasked
+            self._outstanding[index] -= 1
+        if kind is None:
+            return payload
         if reply_kind == "error":
             self._fail(index, f"failed: {payload}")
         if reply_kind != kind:
@@ -403,13 +492,18 @@ class RolloutPool:
         return payload
 
     def _fail(self, index: int, why: str):
+        if self._closing:  # the owner closed the pool: no worker failed
+            raise RolloutPoolError(f"the rollout pool was closed while rollout worker {index} was busy")
         self.broken = f"rollout worker {index} {why}"
         self.close()
         raise RolloutPoolError(self.broken)
 
     @staticmethod
-    def _shutdown(connections, processes) -> None:
-        for connection in connections:
+    def _shutdown(connections, processes, outstanding) -> None:
+        for index, connection in enumerate(connections):
+            if outstanding[index] and processes[index].is_alive():
+                processes[index].kill()  # busy with a batch nobody will read: do not wait
+                continue
             try:
                 connection.send(("close",))
             except (OSError, ValueError):
