@@ -300,6 +300,11 @@ def collect(
         raise CollectionError(str(error).splitlines()[0]) from None
     if cell.config.collection is None:
         raise CollectionError(f"{cell_path}: not a collection cell (it has no 'collection' section)")
+    if cell.config.backend.kind != "sim":
+        raise CollectionError(
+            f"{cell_path}: backend.kind: collection records the simulator's physics; it needs 'sim' "
+            f"(got {cell.config.backend.kind!r})"
+        )
     steps = {s.skill for s in cell.config.skills}
     before = primitive(skill).collection_prerequisites if skill in skill_names() else ()
     if any(name not in steps for name in (skill, *before)):

@@ -90,6 +90,14 @@ def _bench(args: argparse.Namespace) -> int:
         except ConfigError as error:
             print_problems(error)
             return EXIT_BAD_INPUT
+        if cell.config.backend.kind != "sim":
+            # NB: the metrics need the true final scene and the oracle the simulator's snapshots.
+            print(
+                f"error: {path}: backend.kind: bench control runs on the simulator; it needs 'sim' "
+                f"(got {cell.config.backend.kind!r})",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
         if args.second_opinion != "cell":
             model = cell.config.model.model_copy(
                 update={"second_opinion": None if args.second_opinion == "none" else args.second_opinion}

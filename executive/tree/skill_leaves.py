@@ -24,8 +24,6 @@ from skills.primitive import PrimitiveLimits
 from skills.registry import primitive
 
 PLAN_SEED_STRIDE = 1000  # attempt k of a step plans with seed run_seed + k * this
-WALL_TIMEOUT_FACTOR = 3.0  # wall-clock watchdog: this many times T_skl plus ...
-WALL_TIMEOUT_MARGIN_S = 10.0  # ... this, for a robot whose clock stops (a real arm that hangs)
 
 
 class PlanThread(threading.Thread):
@@ -237,8 +235,8 @@ class PlanSkill(CellLeaf):
 class ExecuteSkill(CellLeaf):
     """Runs the planned parameters on the robot: goal in ``initialise``, poll per tick.
 
-    Fails on the execution's own failure, on T_skl (``max_duration_s``, robot clock) and on a
-    wall-clock watchdog; writes ``/steps/<step>/execution``.
+    Fails on the execution's own failure and on T_skl (``max_duration_s``, judged on the robot
+    clock only); writes ``/steps/<step>/execution``.
 
     Args:
         name: Node name.
@@ -269,7 +267,6 @@ class ExecuteSkill(CellLeaf):
             self._before = self.services.perceive()
             self._execution = self.services.execution(self.request, planned.parameters)
             self._robot_start_s = self.services.robot_state().time_s
-            self._wall_start_s = time.monotonic()
             self._execution.start()
         except (ParameterError, RuntimeError, ValueError) as error:
             self._execution = None
@@ -290,16 +287,13 @@ class ExecuteSkill(CellLeaf):
             self.feedback_message = f"{robot_elapsed_s:.1f} s, settling"
             return Status.RUNNING
         if state is ExecutionState.RUNNING:
-            wall_elapsed_s = time.monotonic() - self._wall_start_s
-            wall_limit_s = WALL_TIMEOUT_FACTOR * self.request.max_duration_s + WALL_TIMEOUT_MARGIN_S
-            if robot_elapsed_s > self.request.max_duration_s or wall_elapsed_s > wall_limit_s:
+            # NB: T_skl is judged on the robot's own clock only. A loaded machine slows the
+            # simulator's wall time, never its robot time; a driver that stops answering is
+            # the robot backend's to detect (it fails the poll), not a wall-clock guess here.
+            if robot_elapsed_s > self.request.max_duration_s:
                 self._execution.cancel()
                 self.services.stop_robot()
-                reason = (
-                    f"timed out: {robot_elapsed_s:.1f} s robot time > max_duration_s {self.request.max_duration_s:g} s"
-                    if robot_elapsed_s > self.request.max_duration_s
-                    else f"timed out: {wall_elapsed_s:.1f} s wall time (robot clock stalled)"
-                )
+                reason = f"timed out: {robot_elapsed_s:.1f} s robot time > max_duration_s {self.request.max_duration_s:g} s"
                 return self._finish("timed_out", reason, robot_elapsed_s)
             reached = self._execution.record.reached
             self.feedback_message = f"{robot_elapsed_s:.1f} s" + (
