@@ -159,8 +159,8 @@ class ObjectDatabase:
         """Reads a database written by :meth:`save`.
 
         Raises:
-            DatabaseError: No index, a malformed index (one line naming the field), or a
-                missing image.
+            DatabaseError: No index, an index that is not UTF-8 or is malformed (one line
+                naming the field), or a missing image.
         """
         folder = Path(folder)
         index_path = folder / INDEX_FILE
@@ -169,7 +169,15 @@ class ObjectDatabase:
                 f"{index_path}: no object database here (run `executive perception build-db`)"
             )
         try:
-            index = _IndexFile.model_validate_json(index_path.read_text())
+            text = index_path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as error:
+            raise DatabaseError(
+                f"{index_path}: not UTF-8 text (byte {error.object[error.start]:#04x} at offset {error.start})"
+            ) from None
+        except OSError as error:
+            raise DatabaseError(f"{index_path}: cannot read it ({error.strerror})") from None
+        try:
+            index = _IndexFile.model_validate_json(text)
         except ValidationError as error:
             first = error.errors(include_url=False)[0]
             location = ".".join(str(part) for part in first["loc"]) or "(top level)"

@@ -78,7 +78,11 @@ def _run(args: argparse.Namespace) -> int:
         names = args.models.split(",")
         checkpoints = {name: DEFAULT_CHECKPOINT_DIR / f"{args.skill}_{name}.pt" for name in names}
     try:
-        _, episodes, _ = load_dataset(args.data, None if args.split == "all" else args.split)
+        # Another skill's episodes would give a wrong error figure, which --record would
+        # write where the planner's trust margin reads it: refused here, before any output.
+        _, episodes, _ = load_dataset(
+            args.data, None if args.split == "all" else args.split, skill=args.skill
+        )
         # NB: not the recorded test error: this measures it (and must, for a retrained model).
         models = {name: load_model(path, test_error=False) for name, path in checkpoints.items()}
     except (DatasetError, TrainingError) as error:

@@ -13,6 +13,7 @@ from executive.commands.common import (
     claim_outputs,
     non_negative_int,
     positive_int,
+    positive_seconds,
 )
 
 
@@ -28,7 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--epochs", type=positive_int, default=200)
     parser.add_argument("--seed", type=non_negative_int, default=0)
-    parser.add_argument("--time-budget-s", type=float, default=1800.0)
+    parser.add_argument(
+        "--time-budget-s", type=positive_seconds, default=1800.0, help="stop training after this long"
+    )
     parser.add_argument("--max-steps", type=positive_int, help="stop after this many optimiser steps")
     parser.add_argument(
         "--max-episodes", type=positive_int, help="train on the first N training episodes only"
@@ -75,6 +78,14 @@ def run(args: argparse.Namespace) -> int:
     if claim is None:
         return EXIT_BAD_INPUT
     with claim:
+        from models.dynamics.dataset import DatasetError, dataset_attributes
+
+        try:
+            # Another skill's dataset (or an unreadable one) is refused before any file is written.
+            dataset_attributes(args.data, skill=args.skill)
+        except DatasetError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         return _run(args)
 
 

@@ -168,28 +168,135 @@ class RunLog:
         os.replace(self.temporary, self.path)
 
 
+_NUMBER = (int, float)
+_TEXT_OR_NONE = (str, type(None))
+# The fields of each event (module docstring) and the types replay needs of them.
+_FIELDS: dict[str, dict[str, tuple[type, ...]]] = {
+    "start": {"cell": (str,), "seed": (int,), "mode": (str,), "tree": (str,), "wall_clock": (str,)},
+    "tick": {
+        "tick": (int,),
+        "wall_s": _NUMBER,
+        "robot_time_s": _NUMBER,
+        "changes": (list,),
+        "blackboard": (dict,),
+    },
+    "end": {
+        "tick": (int,),
+        "wall_s": _NUMBER,
+        "status": (str,),
+        "success": (bool,),
+    },
+}
+# Fields a record may lack (replay reads them with a default), checked where present.
+_OPTIONAL_FIELDS: dict[str, dict[str, tuple[type, ...]]] = {
+    "end": {"interrupted": (dict, type(None)), "operator_request": _TEXT_OR_NONE},
+}
+_CHANGE_FIELDS: dict[str, tuple[type, ...]] = {
+    "node": (str,),
+    "path": (str,),
+    "leaf": (bool,),
+    "from": (str,),
+    "to": (str,),
+    "feedback": (str,),
+}
+
+
+def _type_problem(
+    where: str, fields: dict[str, tuple[type, ...]], record: dict[str, Any], *, optional: bool = False
+) -> str | None:
+    """Why ``record`` lacks one of ``fields`` (unless ``optional``) or has one of another type, or None."""
+    for key, types in fields.items():
+        if key not in record:
+            if optional:
+                continue
+            return f"{where}: no {key!r} field"
+        value = record[key]
+        # bool is an int in Python: a count or a time given as true/false is still wrong.
+        if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+            expected = " or ".join("null" if t is type(None) else t.__name__ for t in types)
+            return f"{where}: field {key!r} should be {expected}, got {type(value).__name__} {value!r:.40}"
+    return None
+
+
+def record_problem(record: Any) -> str | None:
+    """Why ``record`` (one parsed log line) is not a record this build can replay, or None."""
+    if not isinstance(record, dict) or record.get("event") not in _FIELDS:
+        return "not a run-log record (no 'event' start/tick/end)"
+    version = record.get("log_version")
+    if type(version) is not int or version != LOG_VERSION:
+        return f"log_version {version!r}, this build reads {LOG_VERSION}"
+    event = record["event"]
+    problem = _type_problem(f"{event} record", _FIELDS[event], record) or _type_problem(
+        f"{event} record", _OPTIONAL_FIELDS.get(event, {}), record, optional=True
+    )
+    if problem is not None:
+        return problem
+    if event == "tick":
+        for number, change in enumerate(record["changes"]):
+            if not isinstance(change, dict):
+                return f"tick record: changes[{number}] should be an object"
+            problem = _type_problem(f"tick record: changes[{number}]", _CHANGE_FIELDS, change)
+            if problem is not None:
+                return problem
+        if not all(isinstance(key, str) for key in record["blackboard"]):
+            return "tick record: field 'blackboard' should map keys to values"
+    if event == "end" and record.get("interrupted") is not None:
+        if not isinstance(record["interrupted"].get("node"), _TEXT_OR_NONE):
+            return "end record: field 'interrupted' should name its 'node'"
+    return None
+
+
 def read_log(path: str | Path) -> Iterator[dict[str, Any]]:
-    """The records of a run log, in order.
+    """The records of a run log, in order, each checked (:func:`record_problem`).
 
     Raises:
-        LogError: The file is missing or a line is not a log record.
+        LogError: The file is missing, not UTF-8, empty, or does not start with a ``start``
+            record; a line is not a log record (one line naming the file, the line number and
+            what is wrong); or the log ends without an ``end`` record (raised after the
+            records it has, so a replay shows them first).
     """
     path = Path(path)
     try:
         stream = path.open(encoding="utf-8")
     except OSError as error:
         raise LogError(f"{path}: {error.strerror}") from None
+    number, last = 0, None
     with stream:
-        for number, line in enumerate(stream, start=1):
+        while True:
+            try:
+                line = stream.readline()
+            except UnicodeDecodeError as error:
+                raise LogError(
+                    f"{path}:{number + 1}: not UTF-8 text (byte {error.object[error.start]:#04x}): not a run log"
+                ) from None
+            except OSError as error:
+                raise LogError(f"{path}: cannot read it ({error.strerror})") from None
+            if not line:
+                break
+            number += 1
             if not line.strip():
                 continue
             try:
                 record = json.loads(line)
             except json.JSONDecodeError as error:
                 raise LogError(f"{path}:{number}: not JSON ({error.msg})") from None
-            if not isinstance(record, dict) or record.get("event") not in ("start", "tick", "end"):
-                raise LogError(f"{path}:{number}: not a run-log record (no 'event' start/tick/end)")
+            except RecursionError:
+                raise LogError(f"{path}:{number}: not a run-log record (JSON nested too deeply)") from None
+            problem = record_problem(record)
+            if problem is not None:
+                raise LogError(f"{path}:{number}: {problem}")
+            # One run (``--trials``: one per seed) is a start, its ticks, then an end.
+            if (last is None or last["event"] == "end") and record["event"] != "start":
+                where = "the log does not begin" if last is None else "the run after an 'end' does not begin"
+                raise LogError(f"{path}:{number}: {where} with a 'start' record")
+            last = record
             yield record
+    if last is None:
+        raise LogError(f"{path}: empty: no run-log records")
+    if last["event"] != "end":
+        raise LogError(
+            f"{path}: truncated: no 'end' record after line {number} (the run did not finish writing)"
+        )
 
 
 def _printed(change: dict[str, Any]) -> bool:

@@ -121,11 +121,17 @@ def open_for_writing(
     """Opens (creating or resuming) a dataset file; drops interrupted episode groups.
 
     Raises:
-        DatasetError: An existing file was made with other settings.
+        DatasetError: An existing file was made with other settings, or is not a readable
+            dataset (corrupt, truncated: left as it is).
     """
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / FILE_NAME
-    handle = h5py.File(path, "a")
+    try:
+        handle = h5py.File(path, "a")
+    except OSError as error:
+        raise DatasetError(
+            f"{path}: not a readable HDF5 file ({error}); move it away or use another --out"
+        ) from None
     wanted = {
         "format_version": FORMAT_VERSION,
         "skill": skill,
@@ -135,12 +141,24 @@ def open_for_writing(
         "gripper_particles": gripper_particles,
         "near_heuristic_fraction": float(near_heuristic_fraction),
     }
+    try:
+        _resume(path, handle, wanted)
+    except DatasetError:
+        handle.close()
+        raise
+    except (KeyError, OSError, RuntimeError, TypeError, ValueError) as error:
+        handle.close()
+        raise DatasetError(f"{path}: unreadable ({error}); move it away or use another --out") from None
+    return handle
+
+
+def _resume(path: Path, handle: h5py.File, wanted: dict) -> None:
+    """Checks an existing file's settings (or writes a new one's) and drops interrupted groups."""
     if "format_version" in handle.attrs:
         for key, value in wanted.items():
             found = handle.attrs.get(key, ROOT_DEFAULTS.get(key))
             found = found.decode() if isinstance(found, bytes) else found
-            if found != value:
-                handle.close()
+            if not (np.ndim(found) == 0 and found == value):
                 raise DatasetError(
                     f"{path}: was collected with {key}={found!r}, not {value!r}; use another --out"
                 )
@@ -149,12 +167,18 @@ def open_for_writing(
     for name in list(handle.keys()):
         if not handle[name].attrs.get("complete", False):
             del handle[name]
-    return handle
 
 
 def completed_indices(handle: h5py.File) -> set[int]:
-    """Indices of episodes already written completely (recorded or skipped)."""
-    return {int(group.attrs["index"]) for group in handle.values() if group.attrs.get("complete", False)}
+    """Indices of episodes already written completely (recorded or skipped).
+
+    Raises:
+        DatasetError: A complete group without its index.
+    """
+    try:
+        return {int(group.attrs["index"]) for group in handle.values() if group.attrs.get("complete", False)}
+    except (KeyError, OSError, RuntimeError, TypeError, ValueError) as error:
+        raise DatasetError(f"{handle.filename}: an episode without a readable index ({error})") from None
 
 
 def write_episode(handle: h5py.File, record: dict) -> None:
@@ -202,61 +226,117 @@ def _check_shapes(path: Path, name: str, group: h5py.Group) -> None:
         raise DatasetError(f"{path}: {name}: fewer than 2 frames")
 
 
-def load_dataset(folder: str | Path, split: Split | None = None) -> tuple[dict, list[Episode], list[Skipped]]:
+def _attribute(value):
+    return value.decode() if isinstance(value, bytes) else value
+
+
+def _check_root(path: Path, handle: h5py.File, skill: str | None) -> dict:
+    """The root attributes of an open dataset file, after checking its version and skill."""
+    version = handle.attrs.get("format_version")
+    if version is None:
+        raise DatasetError(f"{path}: no format_version attribute: not a dynamics dataset")
+    if not (isinstance(version, (int, np.integer)) and not isinstance(version, (bool, np.bool_))):
+        raise DatasetError(f"{path}: format_version {_attribute(version)!r} is not a whole number")
+    if int(version) != FORMAT_VERSION:
+        raise DatasetError(f"{path}: format_version {int(version)}, this build reads {FORMAT_VERSION}")
+    attributes = {key: _attribute(value) for key, value in handle.attrs.items()}
+    if skill is not None and attributes.get("skill") != skill:
+        raise DatasetError(
+            f"{path}: recorded for skill {attributes.get('skill')!r}, not {skill!r}; give a {skill} dataset"
+        )
+    return attributes
+
+
+def _open(path: Path) -> h5py.File:
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        return h5py.File(path, "r")
+    except OSError as error:
+        raise DatasetError(f"{path}: not a readable HDF5 file ({error})") from None
+
+
+def dataset_attributes(folder: str | Path, *, skill: str | None = None) -> dict:
+    """The root attributes of a dataset folder, checked as :func:`load_dataset` checks them
+    (episodes not read: a cheap check before a verb writes anything).
+
+    Raises:
+        DatasetError: Missing or unreadable file, wrong format version, or (``skill`` given)
+            recorded for another skill.
+    """
+    path = Path(folder) / FILE_NAME
+    with _open(path) as handle:
+        return _check_root(path, handle, skill)
+
+
+def _episode_attributes(path: Path, name: str, group: h5py.Group, keys: tuple[str, ...]) -> dict:
+    missing = [key for key in keys if key not in group.attrs]
+    if missing:
+        raise DatasetError(f"{path}: {name}: missing attribute {missing[0]!r}")
+    return {key: _attribute(group.attrs[key]) for key in keys}
+
+
+def load_dataset(
+    folder: str | Path, split: Split | None = None, *, skill: str | None = None
+) -> tuple[dict, list[Episode], list[Skipped]]:
     """Loads and validates a dataset folder.
 
     Args:
         folder: The folder ``executive collect --out`` wrote.
         split: Only episodes of this split (all when None).
+        skill: Refuse a dataset recorded for another skill (when given).
 
     Returns:
         (root attributes, recorded episodes sorted by index, skipped episodes).
 
     Raises:
-        DatasetError: Missing, corrupt, wrong-version or inconsistent file (one clear line).
+        DatasetError: Missing, corrupt, wrong-version, another skill's or inconsistent file
+            (one clear line).
     """
     path = Path(folder) / FILE_NAME
-    if not path.is_file():
-        raise DatasetError(f"{path}: file not found")
-    try:
-        handle = h5py.File(path, "r")
-    except OSError as error:
-        raise DatasetError(f"{path}: not a readable HDF5 file ({error})") from None
+    handle = _open(path)
     with handle:
-        version = handle.attrs.get("format_version")
-        if version is None:
-            raise DatasetError(f"{path}: no format_version attribute: not a dynamics dataset")
-        if int(version) != FORMAT_VERSION:
-            raise DatasetError(f"{path}: format_version {int(version)}, this build reads {FORMAT_VERSION}")
-        attributes = {
-            key: (value.decode() if isinstance(value, bytes) else value)
-            for key, value in handle.attrs.items()
-        }
+        attributes = _check_root(path, handle, skill)
         episodes, skipped = [], []
-        for name in sorted(handle.keys()):
-            group = handle[name]
-            if not group.attrs.get("complete", False):
-                continue
-            index = int(group.attrs["index"])
-            if split is not None and split_of(index) != split:
-                continue
-            if group.attrs["status"] != "ok":
-                skipped.append(Skipped(index=index, reason=str(group.attrs["reason"])))
-                continue
+        try:
+            names = sorted(handle.keys())
+        except (KeyError, OSError, RuntimeError) as error:
+            raise DatasetError(f"{path}: unreadable ({error})") from None
+        for name in names:
             try:
-                _check_shapes(path, name, group)
-                arrays = {dataset: group[dataset][()] for dataset in (*FRAME_DATASETS, *STATIC_DATASETS)}
-            except (KeyError, OSError, ValueError) as error:
+                episode = _read_episode(path, name, handle[name], split)
+            except (KeyError, OSError, RuntimeError, TypeError, ValueError) as error:
                 raise DatasetError(f"{path}: {name}: unreadable ({error})") from None
-            episodes.append(
-                Episode(
-                    index=index,
-                    cell_seed=int(group.attrs["cell_seed"]),
-                    shelf_width_m=float(group.attrs["shelf_width_m"]),
-                    parameter_names=tuple(str(n) for n in group.attrs["parameter_names"]),
-                    parameters=np.asarray(group.attrs["parameters"]),
-                    labels=tuple(str(label) for label in group.attrs["labels"]),
-                    **arrays,
-                )
-            )
+            if isinstance(episode, Skipped):
+                skipped.append(episode)
+            elif episode is not None:
+                episodes.append(episode)
     return attributes, episodes, skipped
+
+
+def _read_episode(path: Path, name: str, group, split: Split | None) -> Episode | Skipped | None:
+    """One episode group: the episode, its skip, or None (incomplete, or of another split)."""
+    if not isinstance(group, h5py.Group):
+        raise DatasetError(f"{path}: {name}: not an episode group")
+    if not group.attrs.get("complete", False):
+        return None
+    index = int(_episode_attributes(path, name, group, ("index",))["index"])
+    if split is not None and split_of(index) != split:
+        return None
+    status = _episode_attributes(path, name, group, ("status",))["status"]
+    if status != "ok":
+        return Skipped(index=index, reason=str(_episode_attributes(path, name, group, ("reason",))["reason"]))
+    attrs = _episode_attributes(
+        path, name, group, ("cell_seed", "shelf_width_m", "parameter_names", "parameters", "labels")
+    )
+    _check_shapes(path, name, group)
+    arrays = {dataset: group[dataset][()] for dataset in (*FRAME_DATASETS, *STATIC_DATASETS)}
+    return Episode(
+        index=index,
+        cell_seed=int(attrs["cell_seed"]),
+        shelf_width_m=float(attrs["shelf_width_m"]),
+        parameter_names=tuple(str(_attribute(n)) for n in attrs["parameter_names"]),
+        parameters=np.asarray(attrs["parameters"]),
+        labels=tuple(str(_attribute(label)) for label in attrs["labels"]),
+        **arrays,
+    )

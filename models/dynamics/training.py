@@ -203,7 +203,7 @@ def train(
     torch.manual_seed(seed)
     generator = np.random.default_rng(seed)
     particles, gripper = overrides.get("particles_per_object"), overrides.get("gripper_particles")
-    recorded = load_dataset(data, "train")[1]
+    recorded = load_dataset(data, "train", skill=skill)[1]
     recorded = recorded[:max_episodes] if max_episodes else recorded
     try:
         recorded = [gripper_subset(episode, gripper) for episode in recorded]
