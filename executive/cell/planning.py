@@ -203,6 +203,7 @@ class SkillPlanner:
         seed: int = 0,
         settings=None,
         space: ParameterSpace | None = None,
+        prior: str | None = None,
     ) -> tuple[Plan, ProblemParts]:
         """Plans ``skill`` from ``scene``: the one place a plan call is assembled.
 
@@ -215,6 +216,7 @@ class SkillPlanner:
                 fields (default: the cell's ``planner``; the tree passes its request's).
             space: The parameter space (default: the cell's bounds of ``skill``; a fallback's
                 bound overrides give another).
+            prior: Overrides the settings' ``prior`` (``heuristic`` or ``none``).
         """
         parts = self.problem(skill, scene)
         if space is not None:
@@ -226,7 +228,7 @@ class SkillPlanner:
             optimiser=optimiser,
             budget=budget,
             seed=seed,
-            prior=self.prior(parts, settings=settings),
+            prior=self.prior(parts, prior, settings=settings),
             second_opinion=self.second_opinion(parts, scene, settings=settings),
             pool=self.pool,
         )
