@@ -98,7 +98,7 @@ class DriverClient:
         self.layout = KeyLayout(key_prefix)
         self.hint = hint
         self.endpoints = tuple(endpoints)
-        self.tag = uuid.uuid4().hex[:12]  # goal ids of this session: <tag>-<n>, never reused
+        self.tag = uuid.uuid4().hex[:12]  # goal ids from this client: <tag>-<n>, never reused
         self._goal_numbers = itertools.count(1)
         # Counts the calls that may change the driver (all but READ_VERBS): in lockstep,
         # what was read at one generation is what a read would give until the next.
