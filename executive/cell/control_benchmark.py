@@ -21,6 +21,7 @@ one whose *real* outcome costs least (an upper bound on what better prediction c
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,9 +76,14 @@ def _final_metrics(planner_parts, scene) -> tuple[float, float, float]:
 def _oracle_parameters(
     session, cell, planner, skill: str, scene, *, seed: int, candidates_kept: int, settings
 ):
-    """The GNN's best candidates (drawn as the planner draws them) re-scored in the simulator."""
+    """The GNN's best candidates (drawn as the planner draws them) re-scored in the simulator.
+
+    Returns:
+        (physical parameters, problem parts, the chosen candidate's real cost (m^2), its real
+        RMS distance to the goal (mm)).
+    """
     from executive.cell.skills import CellSkills
-    from models.planning.costs import candidate_costs, outcome_costs
+    from models.planning.costs import candidate_costs, goal_error_mm, outcome_costs
     from models.planning.optimisers import random_candidates
 
     parts = planner.problem(skill, scene)
@@ -98,7 +104,7 @@ def _oracle_parameters(
     best = candidates[torch.argsort(costs)[:candidates_kept]]
     truth = session.ground_truth
     start = session.snapshot()
-    real_costs = []
+    real_costs, real_errors_mm = [], []
     for candidate in best:
         session.restore(start)
         skills = CellSkills(cell, session.robot, truth)
@@ -108,10 +114,12 @@ def _oracle_parameters(
         particles = planner.particles_of(truth(), parts)
         cost = float(outcome_costs(particles[None], problem)[0])
         real_costs.append(cost if outcome.state.value == "succeeded" else cost + 1.0)
+        real_errors_mm.append(goal_error_mm(particles, problem.goal))
     session.restore(start)
-    chosen = best[int(np.argmin(real_costs))]
-    physical = problem.space.to_physical(chosen)
-    return {name: float(v) for name, v in zip(problem.space.names, physical)}, parts
+    index = int(np.argmin(real_costs))
+    physical = problem.space.to_physical(best[index])
+    parameters = {name: float(v) for name, v in zip(problem.space.names, physical)}
+    return parameters, parts, real_costs[index], real_errors_mm[index]
 
 
 class _OracleServices:
@@ -143,8 +151,9 @@ class _OracleServices:
         inner = self._services
         self._frozen_robot = inner.robot_state()
         self._frozen_scene = inner.monitor_scene()
+        started = time.perf_counter()
         try:
-            parameters, parts = _oracle_parameters(
+            parameters, parts, cost, error_mm = _oracle_parameters(
                 self._session,
                 self._cell,
                 inner.planner,
@@ -165,7 +174,18 @@ class _OracleServices:
                 budget_scale=inner.budget_scale,
             )
             self._frozen_scene = None
-        return PlannedParameters(skill=request.skill, source="planner", parameters=parameters, problem=parts)
+        # NB: the oracle's "prediction" is the simulator's own outcome of the chosen candidate.
+        return PlannedParameters(
+            skill=request.skill,
+            source="planner",
+            parameters=parameters,
+            cost=cost,
+            predicted_error_mm=error_mm,
+            plan_time_s=time.perf_counter() - started,
+            evaluated=self._candidates_kept,
+            optimizer="oracle",
+            problem=parts,
+        )
 
 
 def _method_cell(cell, method: str, chain: tuple[str, ...], prior: str | None):
