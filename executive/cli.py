@@ -23,10 +23,12 @@ from executive.commands import (
     replay,
     robot_server,
     run,
+    serve,
     skill,
     train,
     tree,
     validate,
+    wms,
 )
 from executive.commands.common import EXIT_SIGINT, EXIT_SIGTERM, EXIT_SUCCESS
 from executive.config.messages import one_line
@@ -46,6 +48,8 @@ COMMANDS = (
     perception,
     perceive,
     robot_server,
+    serve,
+    wms,
 )
 
 

@@ -186,6 +186,16 @@ class RobotConfig(StrictModel):
     """The arm: a Kinova Gen3 (robosuite ``Kinova3``) with a Robotiq 2F-85 gripper."""
 
     base_xy_in_world_m: tuple[FiniteFloat, FiniteFloat] = (-0.56, 0.0)  # base on the floor mount, m
+    # The limits a stow order is checked against (``executive serve``, docs/wms.md).
+    # Heaviest item, kg: 1.2 kg is the limit measured for the simulated Kinova3 with the
+    # Robotiq85.
+    max_payload_kg: Annotated[float, Field(gt=0, le=20)] = 1.2
+    # Item thickness, m: 2-5 cm is the range measured for the simulated Kinova3 with the
+    # Robotiq85 (the grasp closes across the item's thickness).
+    item_thickness_m: PositiveRange = PositiveRange(min=0.02, max=0.05)
+    # Widest the fingers open, m: 0.085 m, the Robotiq 2F-85's stroke (its datasheet; the
+    # simulated Robotiq85 opens as wide). The grasp closes across the item's thickness.
+    gripper_opening_m: Annotated[float, Field(gt=0, le=0.5)] = 0.085
 
 
 class ShelfPose(StrictModel):
@@ -498,6 +508,30 @@ class PerceptionConfig(StrictModel):
 
 
 # ---------------------------------------------------------------------------------------
+# The stow-order service (executive/wms, docs/wms.md)
+
+
+class WmsConfig(StrictModel):
+    """How ``executive serve`` offers the cell to a warehouse management system over zenoh."""
+
+    # Where the service listens (zenoh locators); the documented default the client also uses.
+    endpoints: list[ZenohEndpoint] = Field(default=["tcp/127.0.0.1:7450"], min_length=1)
+    # The keys live under KEY_PREFIX/CELL_ID/wms/v1/... (docs/wms.md).
+    key_prefix: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+(/[A-Za-z0-9_.:\-]+)*$")] = "stow"
+    # A zenoh JSON5 configuration (zenoh's own format: access_control, transport/auth) the
+    # service's session starts from, relative to the cell file; None: no access control.
+    zenoh_config: str | None = None
+    # The order journal (SQLite, WAL mode), relative to the working folder; None:
+    # out/wms/CELL_ID.sqlite3.
+    journal_path: str | None = None
+    heartbeat_period_s: Annotated[float, Field(gt=0, le=60)] = 1.0  # state heartbeat period, s
+    max_payload_bytes: Annotated[int, Field(ge=1024, le=16 * 1024 * 1024)] = 64 * 1024  # larger: rejected
+    # How many times an order interrupted by a restart is queued again (0: it fails
+    # ``interrupted_by_restart``).
+    interrupted_retries: Annotated[int, Field(ge=0, le=10)] = 0
+
+
+# ---------------------------------------------------------------------------------------
 # The cell
 
 
@@ -521,6 +555,7 @@ class CellConfig(StrictModel):
     demonstration: str | None = None  # path of the demonstration file (the planner issue's)
     collection: CollectionConfig | None = None  # only for data collection cells
     perception: PerceptionConfig = PerceptionConfig()
+    wms: WmsConfig = WmsConfig()  # the stow-order service (``executive serve``), optional
 
     @field_validator("skills")
     @classmethod
