@@ -243,7 +243,7 @@ def _serve(cell: LoadedCell, simulated: LoadedCell, seed: int | None, clock: str
         clock=clock,
         driver="simulated Kinova Gen3 + Robotiq 2F-85 (robosuite)",
         control_period_s=1.0 / simulated.config.backend.control_rate_hz,
-        reopen=lambda first_seed: open_cell(simulated, first_seed, render=render),
+        reopen=lambda first_seed, scene_cell: open_cell(scene_cell, first_seed, render=render),
         owner=(owner := OwnerThread()),  # this thread made the rendering context
     )
     stop = threading.Event()

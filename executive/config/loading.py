@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 from pydantic import BaseModel, ValidationError
@@ -32,6 +32,9 @@ from executive.config.strict_yaml import (
     load_strict,
     read_limited_text,
 )
+
+if TYPE_CHECKING:  # NB: object_overrides imports this module
+    from executive.config.object_overrides import ExactObjects
 
 CATALOG_RELATIVE_PATH = Path("catalog") / "objects.yaml"
 # The shipped dynamics checkpoints, {skill}_{kind}.pt (see models/checkpoints/README.md).
@@ -56,11 +59,14 @@ class LoadedCell:
         config: The parsed cell.
         catalog: The catalog objects the cell may use, by key.
         path: Where the cell file was read from.
+        exact_objects: The objects that replaced the file's own
+            (:func:`executive.config.object_overrides.cell_with_objects`); None: the file's.
     """
 
     config: CellConfig
     catalog: dict[str, CatalogObject]
     path: Path
+    exact_objects: ExactObjects | None = None
 
     def resolve(self, relative: str) -> Path:
         """Resolves a path written in the cell file (relative to the file's folder)."""

@@ -54,6 +54,20 @@ class ExactBox:
         )
 
 
+@dataclass(frozen=True)
+class ExactObjects:
+    """What a cell was given in place of its own objects (:attr:`LoadedCell.exact_objects`),
+    so a backend whose simulator is elsewhere (a zenoh driver) can spawn them too.
+
+    Attributes:
+        item: The table item.
+        shelf_objects: The shelf's objects (2-4), or None: the cell's own.
+    """
+
+    item: ExactBox
+    shelf_objects: tuple[ExactBox, ...] | None = None
+
+
 def cell_with_objects(
     cell: LoadedCell, *, item: ExactBox, shelf_objects: Sequence[ExactBox] | None = None
 ) -> LoadedCell:
@@ -67,23 +81,27 @@ def cell_with_objects(
             it, z up); None keeps the cell's own.
 
     Returns:
-        The copy, with the same path and catalog (relative paths resolve as before).
+        The copy, with the same path and catalog (relative paths resolve as before), and the
+        objects given as its ``exact_objects``.
 
     Raises:
         ConfigError: The objects break a rule of the cell file (e.g. they leave no free slot),
             one line per problem naming the field.
     """
     data = cell.config.model_dump(mode="json")
-    data["table_item"]["object"] = item.choice().model_dump(mode="json", exclude_none=True)
-    if shelf_objects is not None:
-        data["shelf_objects"]["objects"] = [
-            box.choice().model_dump(mode="json", exclude_none=True) for box in shelf_objects
-        ]
     try:
+        # NB: inside the try: a box the object schema refuses (e.g. its density) is a
+        # ConfigError too (a driver validates boxes from the wire with this function)
+        data["table_item"]["object"] = item.choice().model_dump(mode="json", exclude_none=True)
+        if shelf_objects is not None:
+            data["shelf_objects"]["objects"] = [
+                box.choice().model_dump(mode="json", exclude_none=True) for box in shelf_objects
+            ]
         config = parse_data(CellConfig, data)
     except ValidationError as error:
         raise ConfigError(cell.path, _format_validation_error(error)) from None
     problems = _fallback_problems(config) + catalog_problems(config, cell.catalog)
     if problems:
         raise ConfigError(cell.path, problems)
-    return LoadedCell(config=config, catalog=cell.catalog, path=cell.path)
+    exact = ExactObjects(item, None if shelf_objects is None else tuple(shelf_objects))
+    return LoadedCell(config=config, catalog=cell.catalog, path=cell.path, exact_objects=exact)

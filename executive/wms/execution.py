@@ -3,8 +3,8 @@
 :class:`CellOrderRunner` is the service's real skill chain: per order it makes the cell
 with the order's item (and bin contents) (:func:`executive.wms.validation.cell_for_order`),
 runs it once through :func:`executive.cell.run.run_tree_trials` (the simulator spawns exactly
-those objects; a zenoh cell's driver sets up its own scene) and turns the run report into
-an :class:`RunOutcome`. A stop request (``stop``: a cancel, the service stopping) halts
+those objects; on a zenoh cell the executive's reset hands them to the simulated driver,
+which spawns them too) and turns the run report into an :class:`RunOutcome`. A stop request (``stop``: a cancel, the service stopping) halts
 the tree between ticks as ``executive run`` does on Ctrl-C: the running leaf is preempted,
 the robot stopped and holding, the report marked ``interrupted``.
 

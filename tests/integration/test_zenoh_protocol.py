@@ -16,6 +16,7 @@ from executive.backends.zenoh import protocol
 from executive.cell.open import UnsupportedCellError, check_supported, open_cell
 from executive.commands.robot_server import simulated_copy
 from executive.config.loading import load_cell
+from executive.config.object_overrides import ExactBox, ExactObjects
 from executive.config.schema import SimBackend, ZenohSimulator
 from skills.robot import (
     GoalState,
@@ -225,3 +226,69 @@ def test_multicast_scouting_is_off_unless_the_cell_file_turns_it_on(tmp_path):
     data["backend"]["multicast_scouting"] = True
     path.write_text(yaml.safe_dump(data))
     assert load_cell(path).config.backend.multicast_scouting is True
+
+
+def test_a_reset_without_objects_is_the_body_of_before():
+    """Backwards compatible: the body of a driver before ``objects`` still parses (objects
+    None: the cell file's own), and the executive sends no ``objects`` key when it has none."""
+    request = protocol.parse_request("reset", b'{"protocol": 1, "seed": 3, "rebuild": false}')
+    assert (request.seed, request.rebuild, request.objects) == (3, False, None)
+    sent = protocol.ResetRequest(protocol=1, seed=3, rebuild=False).model_dump_json(exclude_none=True)
+    assert json.loads(sent) == {"protocol": 1, "seed": 3, "rebuild": False}
+
+
+def test_a_reset_carries_exact_objects_bit_identical():
+    item = ExactBox((0.147, 0.253, 0.037), 0.55)
+    contents = (ExactBox((0.16, 0.04, 0.27), 0.4), ExactBox((0.15, 1 / 3 * 0.1, 0.26), 0.3))
+    for objects in (ExactObjects(item), ExactObjects(item, contents)):
+        body = protocol.ResetRequest(
+            protocol=1, seed=0, rebuild=True, objects=protocol.objects_to_message(objects)
+        ).model_dump_json(exclude_none=True)
+        received = protocol.objects_from_message(protocol.parse_request("reset", body.encode()).objects)
+        assert received == objects
+        assert all(
+            _bits(a) == _bits(b)
+            for sent, got in zip(
+                (objects.item, *(objects.shelf_objects or ())),
+                (received.item, *(received.shelf_objects or ())),
+            )
+            for a, b in zip((*sent.size_m, sent.mass_kg), (*got.size_m, got.mass_kg))
+        )
+
+
+BOX = {"size_m": [0.147, 0.253, 0.037], "mass_kg": 0.55}
+
+
+@pytest.mark.parametrize(
+    ("objects", "where"),
+    [
+        ({}, "objects.item"),
+        ({"item": None}, "objects.item"),
+        ({"item": BOX, "extra": 1}, "objects.extra: unknown key"),
+        ({"item": {**BOX, "colour": "red"}}, "objects.item.colour: unknown key"),
+        ({"item": {**BOX, "size_m": [0.1, 0.2]}}, "objects.item.size_m"),
+        ({"item": {**BOX, "size_m": ["0.1", 0.2, 0.03]}}, "objects.item.size_m.0"),
+        ({"item": {**BOX, "size_m": [0.1, -0.2, 0.03]}}, "objects.item.size_m.1"),
+        ({"item": {**BOX, "size_m": [0.1, 0.2, 1e300]}}, "objects.item.size_m.2"),
+        ({"item": {**BOX, "mass_kg": 0}}, "objects.item.mass_kg"),
+        ({"item": {**BOX, "mass_kg": True}}, "objects.item.mass_kg"),
+        ({"item": BOX, "shelf_objects": [BOX]}, "objects.shelf_objects"),
+        ({"item": BOX, "shelf_objects": [BOX] * 5}, "objects.shelf_objects"),
+        ({"item": BOX, "shelf_objects": {"a": BOX}}, "objects.shelf_objects"),
+        ([BOX], "objects"),
+        ("item", "objects"),
+    ],
+)
+def test_garbage_objects_in_a_reset_are_one_malformed_request_line(objects, where):
+    body = json.dumps({"protocol": 1, "seed": 0, "rebuild": True, "objects": objects})
+    with pytest.raises(protocol.ProtocolError) as raised:
+        protocol.parse_request("reset", body.encode())
+    assert raised.value.type == "malformed_request"
+    assert where in raised.value.description and "\n" not in raised.value.description
+
+
+def test_non_finite_object_sizes_in_a_reset_are_refused():
+    for number in ("NaN", "Infinity", "-Infinity"):
+        body = f'{{"protocol": 1, "seed": 0, "rebuild": true, "objects": {{"item": {{"size_m": [0.1, 0.2, {number}], "mass_kg": 0.5}}}}}}'
+        with pytest.raises(protocol.ProtocolError, match="non-finite"):
+            protocol.parse_request("reset", body.encode())

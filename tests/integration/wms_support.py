@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CELL = ROOT / "cell_configs" / "shelf_035.yaml"
 EXAMPLE = ROOT / "cell_configs" / "orders" / "shelf_035_example.json"
 START_GUARD_S = 120  # the service imports torch and the skills; more when the machine is busy
+RUN_GUARD_S = 300  # a hang guard for one heuristic stow (about 20 s, more on a loaded machine)
 ENV = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 PREFIX = "stow/shelf_035/wms/v1"
 
@@ -46,6 +47,28 @@ def cell_copy(folder: Path, port: int, source: Path = CELL, **wms) -> Path:
     path = folder / "shelf_035.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
+
+
+def zenoh_service_cell(folder: Path, port: int, driver_port: int, key_prefix: str) -> Path:
+    """shelf_035_zenoh.yaml with its service on ``port`` and its robot driver on ``driver_port``
+    under ``key_prefix`` (``executive robot-server`` serves the same file)."""
+    cell = cell_copy(folder, port, source=ROOT / "cell_configs" / "shelf_035_zenoh.yaml")
+    data = yaml.safe_load(cell.read_text())
+    data["backend"]["endpoints"] = [f"tcp/127.0.0.1:{driver_port}"]
+    data["backend"]["key_prefix"] = key_prefix
+    cell.write_text(yaml.safe_dump(data, sort_keys=False))
+    return cell
+
+
+def wait_for(predicate, what: str, guard_s: float = RUN_GUARD_S):
+    """``predicate()``'s first truthy value; fails after ``guard_s`` (a hang guard only)."""
+    deadline = time.monotonic() + guard_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    pytest.fail(f"not within {guard_s} s: {what}")
 
 
 def order(order_id: str, *, update_id: int = 0, priority: int = 5, **item) -> dict:

@@ -29,6 +29,7 @@ from typing import Annotated, Any, Generic, Literal, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from executive.backends.session import ManifestEntry
+from executive.config.object_overrides import ExactBox, ExactObjects
 from skills.robot import (
     GoalState,
     GoalStatus,
@@ -70,7 +71,7 @@ ErrorType = Literal[
     "robot_fault",  # send_goal while the robot has a fault (clear_fault first)
     "invalid_goal",  # a well-formed goal the robot cannot run (e.g. the wrong number of joints)
     "not_simulated",  # scene / reset asked of a driver without a simulator
-    "reset_failed",  # the seed admits no scene, or the scene cannot be simulated
+    "reset_failed",  # the seed admits no scene, it cannot be simulated, or its objects break the cell's rules
     "unknown_camera",  # frame of a camera the driver does not serve
     "camera_failed",  # the camera gave no frame
     "internal",  # the driver failed unexpectedly (it logs the traceback and goes on)
@@ -174,6 +175,8 @@ GoalId = Annotated[str, Field(pattern=ID_PATTERN)]
 Seed = Annotated[int, Field(ge=0, lt=2**32)]
 Joints = Annotated[tuple[Finite, ...], Field(min_length=1, max_length=MAX_JOINTS)]
 Role = Literal["shelf", "item", "fixture"]
+BoxSide = Annotated[float, Field(ge=1e-4, le=10.0, allow_inf_nan=False)]  # m; a cell's rules bound it further
+BoxMass = Annotated[float, Field(gt=0, le=1000.0, allow_inf_nan=False)]  # kg
 UNIT_QUATERNION_TOLERANCE = 1e-3
 
 
@@ -344,6 +347,24 @@ class StateRequest(Request):
     """``state``: the robot state."""
 
 
+class BoxMessage(Message):
+    """:class:`executive.config.object_overrides.ExactBox`: a box of known size and mass."""
+
+    size_m: tuple[BoxSide, BoxSide, BoxSide]  # along the cell object's own x, y, z
+    mass_kg: BoxMass
+
+
+ShelfBoxes = Annotated[tuple[BoxMessage, ...], Field(min_length=2, max_length=4)]  # a cell's 2-4
+
+
+class SceneObjectsMessage(Message):
+    """:class:`executive.config.object_overrides.ExactObjects`: what a reset spawns instead of
+    the driver's cell file's own objects (e.g. a stow order's item and bin contents)."""
+
+    item: BoxMessage  # the table item (x across, y along the table edge's normal, z up)
+    shelf_objects: ShelfBoxes | None = None  # nearest the lean wall first; None: the cell file's own
+
+
 class ResetRequest(Request):
     """``reset``: the scene of ``seed`` (simulated driver only).
 
@@ -351,10 +372,16 @@ class ResetRequest(Request):
     simulator: what an in-process run's first seed gets); false resets the running simulator
     in place (what an in-process run's later seeds get). Both are reproducible; they are not
     bit-identical to each other.
+
+    ``objects``: the scene's objects, validated by the driver against its cell file's rules
+    (:func:`executive.config.object_overrides.cell_with_objects`); absent (or null): the cell
+    file's own objects. Objects other than the current scene's need a new simulator: the
+    driver then rebuilds whatever ``rebuild`` says.
     """
 
     seed: Seed
     rebuild: bool
+    objects: SceneObjectsMessage | None = None
 
 
 class SceneRequest(Request):
@@ -943,4 +970,32 @@ def manifest_from_message(entries: tuple[ManifestEntryMessage, ...]) -> tuple[Ma
             upright_axis=entry.upright_axis,
         )
         for entry in entries
+    )
+
+
+def _box_to_message(box: ExactBox) -> BoxMessage:
+    return BoxMessage(size_m=_floats(box.size_m, 3), mass_kg=float(box.mass_kg))
+
+
+def _box_from_message(message: BoxMessage) -> ExactBox:
+    return ExactBox(size_m=tuple(message.size_m), mass_kg=message.mass_kg)
+
+
+def objects_to_message(objects: ExactObjects) -> SceneObjectsMessage:
+    """A cell's exact objects as a reset carries them."""
+    return SceneObjectsMessage(
+        item=_box_to_message(objects.item),
+        shelf_objects=None
+        if objects.shelf_objects is None
+        else tuple(_box_to_message(box) for box in objects.shelf_objects),
+    )
+
+
+def objects_from_message(message: SceneObjectsMessage) -> ExactObjects:
+    """The exact objects a reset asks for (still to be checked against the driver's cell)."""
+    return ExactObjects(
+        item=_box_from_message(message.item),
+        shelf_objects=None
+        if message.shelf_objects is None
+        else tuple(_box_from_message(box) for box in message.shelf_objects),
     )

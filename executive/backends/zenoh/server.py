@@ -11,7 +11,11 @@ answers the protocol's commands on it (:mod:`executive.backends.zenoh.protocol`)
 - Its liveliness token ``P/v1/alive/driver`` is declared LAST, once the queryables answer,
   and withdrawn FIRST on close.
 - ``reset`` with ``rebuild`` opens a new session on the seed (``reopen``), so the scene is
-  bit for bit what opening the cell in process gives; without, it resets in place.
+  bit for bit what opening the cell in process gives; without, it resets in place. A reset
+  may carry the scene's ``objects`` (a stow order's item and bin contents): checked against
+  the driver's own cell with :func:`executive.config.object_overrides.cell_with_objects`
+  (refused ``reset_failed`` before anything changes), spawned through a new session of that
+  cell; a reset without them is the cell file's own scene again.
 - Commands run one at a time (a lock), each at once: ``send_goal`` acks with the goal id,
   ``poll`` reports the goal. ``lockstep`` clock: the simulator advances only inside
   ``poll`` (exactly one in-process ``SimRobot.poll()``: one control step) and ``stop`` (the
@@ -83,6 +87,7 @@ from executive.backends.zenoh.protocol import (
     error_body,
     goal_from_message,
     manifest_to_message,
+    objects_from_message,
     parse_request,
     result_body,
     robot_state_to_message,
@@ -90,6 +95,8 @@ from executive.backends.zenoh.protocol import (
     status_to_message,
 )
 from executive.backends.zenoh.transport import session_config
+from executive.config.loading import ConfigError, LoadedCell
+from executive.config.object_overrides import ExactObjects, cell_with_objects
 from skills.robot import GoalState, GoalStatus
 
 log = logging.getLogger(__name__)
@@ -164,9 +171,11 @@ class RobotServer:
         clock: ``lockstep`` or ``realtime`` (see the module docstring).
         driver: What serves the robot, for the ``info`` reply.
         control_period_s: Robot time one lockstep poll advances (``info``), if known.
-        reopen: Opens a new session of the same cell on a seed, for ``reset`` with
-            ``rebuild``; None resets in place instead. A reopened session replaces
-            :attr:`session` (the replaced one is closed here); the caller closes the last.
+        reopen: Opens a new session of a cell on a seed (``reopen(seed, cell)``; the cell is
+            ``session``'s, or it with a reset's ``objects``), for ``reset`` with ``rebuild``
+            or new objects; None resets in place instead (and refuses objects). A reopened
+            session replaces :attr:`session` (the replaced one is closed here); the caller
+            closes the last.
         multicast_scouting: Also announce the router by multicast (off: the endpoints only).
         owner: Where camera captures and reopening run (the thread that opened the session,
             serving :meth:`OwnerThread.serve_until`); None runs them on the handler's thread.
@@ -181,13 +190,15 @@ class RobotServer:
         clock: str = "lockstep",
         driver: str = "simulated driver",
         control_period_s: float | None = None,
-        reopen: Callable[[int], CellSession] | None = None,
+        reopen: Callable[[int, LoadedCell], CellSession] | None = None,
         owner: OwnerThread | None = None,
         multicast_scouting: bool = False,
     ):
         if clock not in CLOCKS:
             raise ValueError(f"clock {clock!r} is not implemented yet (only {', '.join(CLOCKS)})")
         self.session = session
+        self._cell = session.cell  # the driver's own cell: a reset's objects replace its objects
+        self._objects: ExactObjects | None = None  # the current scene's objects; None: the cell's own
         self.layout = KeyLayout(key_prefix)
         self.endpoints = tuple(endpoints)
         self.clock = clock
@@ -483,10 +494,19 @@ class RobotServer:
     def _do_reset(self, request: ResetRequest) -> ResetResult:
         if self.session.ground_truth is None:
             raise Refusal("not_simulated", "reset needs a simulated driver (a real arm cannot set up scenes)")
-        rebuilt = request.rebuild and self._reopen is not None
+        objects = None if request.objects is None else objects_from_message(request.objects)
+        cell = self._cell_with(objects)  # checked before anything changes
+        new_objects = objects != self._objects  # other boxes: a new simulator
+        if new_objects and self._reopen is None:
+            raise Refusal("reset_failed", "objects: this driver cannot rebuild its scene with other objects")
+        rebuilt = (request.rebuild or new_objects) and self._reopen is not None
         try:
             if rebuilt:
-                replaced, self.session = self.session, self._on_owner(lambda: self._reopen(request.seed))
+                replaced, self.session = (
+                    self.session,
+                    self._on_owner(lambda: self._reopen(request.seed, cell)),
+                )
+                self._objects = objects
                 self._on_owner(replaced.close)
             else:
                 self.session.reset(request.seed)
@@ -503,6 +523,15 @@ class RobotServer:
             robot=robot_state_to_message(robot.state()),
             notes=tuple(self.session.scene_notes()),
         )
+
+    def _cell_with(self, objects: ExactObjects | None) -> LoadedCell:
+        """The driver's cell with ``objects`` (its own: None), or :class:`Refusal` naming why not."""
+        if objects is None:
+            return self._cell
+        try:
+            return cell_with_objects(self._cell, item=objects.item, shelf_objects=objects.shelf_objects)
+        except ConfigError as error:
+            raise Refusal("reset_failed", f"objects: {'; '.join(error.problems)}"[:1000]) from None
 
     def _do_scene(self, request: SceneRequest) -> SceneResult:
         if self.session.ground_truth is None:
@@ -543,7 +572,7 @@ class RobotServer:
             clock=self.clock,
             cell_id=self.session.cell.config.cell_id,
             seed=self.session.seed if simulated else None,
-            fresh=self._fresh,
+            fresh=self._fresh and self._objects is None,  # the cell file's scene of seed, unmoved
             control_period_s=self.control_period_s,
             home_posture_rad=tuple(float(v) for v in robot.home_posture_rad),
             manifest=manifest_to_message(self.session.manifest),

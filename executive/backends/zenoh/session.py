@@ -3,7 +3,9 @@
 :class:`ZenohSession` connects to the cell's driver (``backend.endpoints``, as a client that
 never listens), checks it answers ``info`` within the timeout, sets up the scene of the seed
 asked for (``reset`` on a simulated driver, unless its scene is already that seed's, fresh),
-then declares the executive's liveliness token. It hands out a
+then declares the executive's liveliness token. A cell whose objects were replaced (a stow
+order's item and bin contents: ``cell.exact_objects``) has every reset carry them, so the
+simulated driver spawns those objects (its own cell's rules check them). It hands out a
 :class:`~executive.backends.zenoh.robot.ZenohRobot`, no cameras yet, and, where the driver is
 simulated, the driver's true scene as ``ground_truth`` (and as ``perceive`` for
 ``perception.source: ground_truth``). Snapshots are refused: a real arm cannot restore.
@@ -34,6 +36,7 @@ from executive.backends.zenoh.protocol import (
     SceneRequest,
     camera_from_message,
     manifest_from_message,
+    objects_to_message,
     robot_state_from_message,
     scene_from_message,
 )
@@ -143,8 +146,10 @@ class ZenohSession:
         self.tick_period_s = None if self._lockstep else (info.control_period_s or 0.02)
         self.robot = self._robot(info.home_posture_rad, info.robot)
         try:
-            # A fresh scene of this seed is what an in-process open builds: keep it.
-            if info.simulated and (info.seed != seed or not info.fresh):
+            # A fresh scene of this seed is what an in-process open builds: keep it (a driver's
+            # scene with other objects is never fresh; this cell's own objects: always reset).
+            exact = self.cell.exact_objects is not None
+            if info.simulated and (exact or info.seed != seed or not info.fresh):
                 self._reset(seed, rebuild=True)
             if info.simulated:
                 self._last_scene = self._driver_scene()
@@ -237,10 +242,15 @@ class ZenohSession:
         an in-process reset does (the seeds after it), so runs match the in-process ones."""
         if not self.simulated:
             raise UnsupportedCellError(f"{self.driver} cannot set up scenes (reset needs a simulated driver)")
+        exact = self.cell.exact_objects
+        request = ResetRequest(
+            protocol=1,
+            seed=seed,
+            rebuild=rebuild,
+            objects=None if exact is None else objects_to_message(exact),
+        )
         try:
-            result = self._client.call(
-                "reset", ResetRequest(protocol=1, seed=seed, rebuild=rebuild), timeout_s=RESET_TIMEOUT_S
-            )
+            result = self._client.call("reset", request, timeout_s=RESET_TIMEOUT_S)
         except DriverError as error:
             if error.type == "reset_failed":
                 raise SceneError(error.description) from None

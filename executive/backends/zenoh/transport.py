@@ -241,7 +241,9 @@ class DriverClient:
             replies = list(
                 self._session.get(
                     key,
-                    payload=request.model_dump_json(),
+                    # NB: optional fields left out when unset (a reset without objects is the
+                    # body a driver of before them reads)
+                    payload=request.model_dump_json(exclude_none=True),
                     encoding=ENCODING,
                     timeout=timeout_s,
                     consolidation=zenoh.ConsolidationMode.NONE,
