@@ -25,6 +25,12 @@ if [[ ${#jobs[@]} -eq 0 ]]; then
     jobs=(ours:ours:0 object:object:0 ours:ours:1 object:object:1 ours:ours:2 object:object:2
           oursmass:ours:0:--mass-feature objectmass:object:0:--mass-feature
           oursshuffled:ours:0:--mass-feature,--shuffle-mass)
+    if [[ $skill == push ]]; then  # the width sweep (seed 0), then seeds 1-2 at the chosen width
+        jobs+=(oursh32:ours:0:--hidden,32 objecth32:object:0:--hidden,32
+               oursh128:ours:0:--hidden,128 objecth128:object:0:--hidden,128
+               oursh128:ours:1:--hidden,128 objecth128:object:1:--hidden,128
+               oursh128:ours:2:--hidden,128 objecth128:object:2:--hidden,128)
+    fi
 fi
 mkdir -p out/table1/ckpt
 for job in "${jobs[@]}"; do
