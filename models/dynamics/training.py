@@ -204,9 +204,15 @@ def resume_path(out: str | Path) -> Path:
 
 
 def _write_atomically(payload: dict, path: Path) -> None:
+    """Writes ``payload`` to ``path`` through a temporary beside it, removed if the write is
+    interrupted (a SIGTERM's exception mid-write leaves ``path`` as it was and nothing else)."""
     temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(payload, temporary)
-    os.replace(temporary, path)
+    try:
+        torch.save(payload, temporary)
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
 
 
 def train(
@@ -392,7 +398,7 @@ def train(
     }
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(
+    _write_atomically(
         {
             "format": "stowing-dynamics-checkpoint/1",
             "config": model.config.to_dict(),
