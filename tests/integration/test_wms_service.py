@@ -15,16 +15,25 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 
 from executive.wms.client import WmsClient
 from executive.wms.layout import WmsKeys
 from executive.wms.sessions import client_config
-from tests.integration.wms_support import ENV, EXAMPLE, ROOT, Serve, cell_copy, free_port, journal_rows, order
+from tests.integration.wms_support import (
+    ENV,
+    EXAMPLE,
+    ROOT,
+    RUN_GUARD_S,
+    Serve,
+    cell_copy,
+    free_port,
+    journal_rows,
+    order,
+    wait_for,
+)
 
-RUN_GUARD_S = 300  # one heuristic stow of shelf_035 (about 20 s, more on a loaded machine)
 KEYS = WmsKeys("stow", "shelf_035")
 
 
@@ -32,16 +41,6 @@ def actions(*entries: dict) -> bytes:
     return json.dumps(
         {"header_id": 0, "timestamp": "2026-12-20T10:00:00Z", "version": "1.0.0", "actions": list(entries)}
     ).encode()
-
-
-def wait_for(predicate, what: str, guard_s: float = RUN_GUARD_S):
-    deadline = time.monotonic() + guard_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.1)
-    pytest.fail(f"not within {guard_s} s: {what}")
 
 
 @pytest.fixture
