@@ -70,6 +70,24 @@ def load_supported_cell(path: Path) -> LoadedCell | None:
     return cell
 
 
+@contextlib.contextmanager
+def stop_on_signals(stop):
+    """SIGINT and SIGTERM set ``stop`` (a :class:`threading.Event`) while inside; yields the
+    list of the signals received (in order); the previous handlers are restored on exit."""
+    received: list[int] = []
+
+    def request_stop(signum, frame) -> None:
+        received.append(signum)
+        stop.set()
+
+    previous = {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield received
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 def exit_code_of_signal(signum: int) -> int:
     """The exit code of a command a signal stopped: 128 + its number (130 SIGINT, 143 SIGTERM)."""
     return 128 + int(signum)

@@ -34,6 +34,7 @@ from executive.commands.common import (
     exit_code_of_signal,
     non_negative_int,
     print_problems,
+    stop_on_signals,
 )
 from executive.config.loading import ConfigError, LoadedCell, load_cell
 
@@ -270,36 +271,28 @@ def _serve_until_stopped(
     import zenoh
 
     backend = cell.config.backend
-    received: list[int] = []
-
-    def request_stop(signum, frame) -> None:
-        received.append(signum)
-        stop.set()
-
-    previous = {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop) as received:
         try:
-            server.start()
-        except zenoh.ZError as error:
-            print(
-                f"error: {cell.path}: backend.endpoints: cannot listen on {', '.join(backend.endpoints)} "
-                f"({str(error).split(' at ')[0]})",
-                file=sys.stderr,
-            )
-            return EXIT_BAD_INPUT
-        try:
-            print(
-                f"robot-server: serving {cell.config.cell_id} {what} on {', '.join(backend.endpoints)} "
-                f"under {server.layout.root} (protocol v1, {how}); Ctrl-C to stop",
-                flush=True,
-            )
-            serve()
+            try:
+                server.start()
+            except zenoh.ZError as error:
+                print(
+                    f"error: {cell.path}: backend.endpoints: cannot listen on {', '.join(backend.endpoints)} "
+                    f"({str(error).split(' at ')[0]})",
+                    file=sys.stderr,
+                )
+                return EXIT_BAD_INPUT
+            try:
+                print(
+                    f"robot-server: serving {cell.config.cell_id} {what} on {', '.join(backend.endpoints)} "
+                    f"under {server.layout.root} (protocol v1, {how}); Ctrl-C to stop",
+                    flush=True,
+                )
+                serve()
+            finally:
+                server.close()
+            name = signal.Signals(received[-1]).name if received else "stop"
+            print(f"robot-server: stopped ({name}) after {server.handled} commands", flush=True)
         finally:
-            server.close()
-        name = signal.Signals(received[-1]).name if received else "stop"
-        print(f"robot-server: stopped ({name}) after {server.handled} commands", flush=True)
-    finally:
-        server.session.close()  # the session it serves now (a rebuild replaces the first)
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+            server.session.close()  # the session it serves now (a rebuild replaces the first)
     return exit_code_of_signal(received[-1]) if received else EXIT_SUCCESS

@@ -29,6 +29,7 @@ from executive.commands.common import (
     exit_now_if_the_command,
     load_supported_cell,
     non_negative_int,
+    stop_on_signals,
 )
 
 
@@ -113,14 +114,7 @@ def _serve(args: argparse.Namespace, cell, config, file: Path | None, flag: str,
         start_paused=args.paused,
     )
     stop = threading.Event()
-    received: list[int] = []
-
-    def request_stop(signum, frame) -> None:
-        received.append(signum)
-        stop.set()
-
-    previous = {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals(stop) as received:
         try:
             service.start()
         except JournalError as error:
@@ -149,9 +143,6 @@ def _serve(args: argparse.Namespace, cell, config, file: Path | None, flag: str,
             service.close()
         name = signal.Signals(received[-1]).name if received else "stop"
         print(f"serve: stopped ({name})", flush=True)
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
     code = exit_code_of_signal(received[-1]) if received else EXIT_SUCCESS
     exit_now_if_the_command(code)
     return code
