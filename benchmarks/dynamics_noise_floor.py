@@ -171,8 +171,14 @@ def main() -> int:
     cell = load_cell(COLLECTION_CELL)
     tasks = []
     for index in sorted(recorded):
+        spread = root.get("near_heuristic_spread", "wide")
         plan = collect.plan_episode(
-            cell, args.skill, args.seed, index, float(root.get("near_heuristic_fraction", 0.0))
+            cell,
+            args.skill,
+            args.seed,
+            index,
+            float(root.get("near_heuristic_fraction", 0.0)),
+            spread.decode() if isinstance(spread, bytes) else str(spread),
         )
         for number in range(args.replicates):
             unit = None

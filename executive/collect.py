@@ -5,11 +5,13 @@ only (so any machine gets the same draws): a shelf width and object count within
 collection cell's ``collection`` ranges, the cell seed (sizes, densities, tilts), and the
 skill's parameters uniformly within the cell's bounds. With ``near_heuristic_fraction`` f > 0,
 each episode also draws whether it is one of the fraction f whose parameters are instead
-the heuristic's for the episode's scene (:mod:`skills.heuristics`) plus Gaussian offsets
-of :data:`NEAR_HEURISTIC_SPREAD` times each bound's width, clipped into the bounds: uniform
-draws over the whole box rarely stand the objects up (sweep: 10 of 256 recorded episodes
-ended below 10 deg), so a model trained on them has never seen the outcome a planner
-wants. These draws come after the uniform ones, so f = 0 reproduces older datasets
+the heuristic's for the episode's scene (:mod:`skills.heuristics`) plus Gaussian offsets,
+clipped into the bounds: uniform draws over the whole box rarely stand the objects up
+(sweep: 13 of 256 recorded episodes), so a model trained on them has never seen the outcome
+a planner wants. The offsets' spread (:data:`NEAR_HEURISTIC_SPREADS`): ``band`` (the
+default), a standard deviation of 1 cm for lengths and 2.5 deg for angles, the width of
+the band in which sweeps work; ``wide``, 15 % of each bound's width (datasets without the
+attribute). These draws come after the uniform ones, so f = 0 reproduces older datasets
 exactly. Sweep and push start from the settled
 scene; a skill with ``collection_prerequisites`` (transport: push) first runs them with
 heuristic parameters, unrecorded, and is skipped if one of them fails its verification (the
@@ -40,7 +42,9 @@ from skills.parameter_spaces import ParameterSpace
 WORKSPACE_MARGIN_M = 0.10  # an object this far below the table top has left the workspace
 RECORDED_GRIPPER_PARTICLES = 32  # the simulator's recorded finger points (8 in each of 4 finger boxes)
 _MAX_DRAWS = 100
-NEAR_HEURISTIC_SPREAD = 0.15  # std of the offsets from the heuristic, as a fraction of each bound's width
+NEAR_HEURISTIC_SPREADS = ("band", "wide")
+BAND_STD_M, BAND_STD_DEG = 0.01, 2.5  # ``band``: std of the offsets, by the parameter's unit
+WIDE_STD_FRACTION = 0.15  # ``wide``: std of the offsets, as a fraction of each bound's width
 
 
 class CollectionError(Exception):
@@ -70,8 +74,25 @@ class EpisodePlan:
     heuristic_offsets: dict[str, float] | None = None
 
 
+def near_heuristic_std(name: str, low: float, high: float, spread: str) -> float:
+    """The standard deviation of a near-heuristic offset of parameter ``name`` (bounds
+    ``low``-``high``, physical units) with ``spread`` (:data:`NEAR_HEURISTIC_SPREADS`)."""
+    if spread == "wide":
+        return WIDE_STD_FRACTION * (high - low)
+    if name.endswith("_deg"):
+        return BAND_STD_DEG
+    if name.endswith("_m"):
+        return BAND_STD_M
+    raise CollectionError(f"parameter {name!r}: the band spread needs a unit suffix _m or _deg")
+
+
 def plan_episode(
-    cell: LoadedCell, skill: str, seed: int, index: int, near_heuristic_fraction: float = 0.0
+    cell: LoadedCell,
+    skill: str,
+    seed: int,
+    index: int,
+    near_heuristic_fraction: float = 0.0,
+    near_heuristic_spread: str = "band",
 ) -> EpisodePlan:
     """The deterministic draws of episode ``index`` (NumPy only, no simulator)."""
     config = cell.config
@@ -97,7 +118,7 @@ def plan_episode(
         normal = rng.standard_normal(len(space.bounds))
         if near:
             offsets = {
-                name: float(z * NEAR_HEURISTIC_SPREAD * (high - low))
+                name: float(z * near_heuristic_std(name, low, high, near_heuristic_spread))
                 for z, (name, low, high) in zip(normal, space.bounds)
             }
     return EpisodePlan(
@@ -306,12 +327,13 @@ def collect(
     out: str | Path,
     particles_per_object: int = 64,
     near_heuristic_fraction: float = 0.0,
+    near_heuristic_spread: str = "band",
     progress: bool = True,
 ) -> dict:
     """Collects ``episodes`` episodes of ``skill`` into ``out`` (resuming a previous run).
 
-    ``near_heuristic_fraction``: the share of episodes drawn near the heuristic (module
-    docstring).
+    ``near_heuristic_fraction``, ``near_heuristic_spread``: the share of episodes drawn near
+    the heuristic, and how far from it (module docstring).
 
     Returns:
         Counts: ``recorded``, ``skipped``, ``already_done``, and the reasons of skips.
@@ -347,6 +369,10 @@ def collect(
         raise CollectionError("--episodes, --workers and --particles-per-object must be at least 1")
     if not 0.0 <= near_heuristic_fraction <= 1.0:
         raise CollectionError(f"--near-heuristic must lie within 0-1 (got {near_heuristic_fraction})")
+    if near_heuristic_spread not in NEAR_HEURISTIC_SPREADS:
+        raise CollectionError(
+            f"--near-spread must be one of {', '.join(NEAR_HEURISTIC_SPREADS)} (got {near_heuristic_spread!r})"
+        )
     try:
         handle = open_for_writing(
             Path(out),
@@ -356,12 +382,13 @@ def collect(
             particles_per_object=particles_per_object,
             gripper_particles=RECORDED_GRIPPER_PARTICLES,
             near_heuristic_fraction=near_heuristic_fraction,
+            near_heuristic_spread=near_heuristic_spread,
         )
     except DatasetError as error:
         raise CollectionError(str(error)) from None
     done = completed_indices(handle)
     todo = [
-        plan_episode(cell, skill, seed, index, near_heuristic_fraction)
+        plan_episode(cell, skill, seed, index, near_heuristic_fraction, near_heuristic_spread)
         for index in range(episodes)
         if index not in done
     ]

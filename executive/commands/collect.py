@@ -37,6 +37,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FRACTION",
         help="share of episodes whose parameters are the heuristic's plus noise (default 0: all uniform)",
     )
+    parser.add_argument(
+        "--near-spread",
+        choices=["band", "wide"],
+        default="band",
+        help="how far from the heuristic: band (std 1 cm, 2.5 deg; default) or wide (15%% of each bound)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
     parser.set_defaults(handler=run)
 
@@ -57,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
             out=args.out,
             particles_per_object=args.particles_per_object,
             near_heuristic_fraction=args.near_heuristic,
+            near_heuristic_spread=args.near_spread,
         )
     except CollectionError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -4,7 +4,9 @@ One file ``episodes.h5`` per dataset folder, one group per episode ``ep_000123``
 
 Root attributes: ``format_version`` (:data:`FORMAT_VERSION`), ``skill``, ``seed``, ``cell``,
 ``particles_per_object``, ``gripper_particles``, ``near_heuristic_fraction`` (the share of
-episodes drawn near the heuristic; absent in older files, meaning 0).
+episodes drawn near the heuristic; absent in older files, meaning 0) and
+``near_heuristic_spread`` (how far from it: ``band`` or ``wide``, see
+:mod:`executive.collect`; absent in older files, meaning ``wide``).
 
 Episode group attributes: ``index``, ``status`` (``ok`` or ``skipped``), ``reason`` (why
 skipped, else ""), ``complete`` (set last: a group without it is an interrupted write and is
@@ -113,7 +115,7 @@ class Skipped:
     reason: str
 
 
-ROOT_DEFAULTS = {"near_heuristic_fraction": 0.0}  # root attributes that older files lack
+ROOT_DEFAULTS = {"near_heuristic_fraction": 0.0, "near_heuristic_spread": "wide"}  # root attributes that older files lack
 
 
 def open_for_writing(
@@ -125,6 +127,7 @@ def open_for_writing(
     particles_per_object: int,
     gripper_particles: int,
     near_heuristic_fraction: float = 0.0,
+    near_heuristic_spread: str = "band",
 ) -> h5py.File:
     """Opens (creating or resuming) a dataset file; drops interrupted episode groups.
 
@@ -148,6 +151,7 @@ def open_for_writing(
         "particles_per_object": particles_per_object,
         "gripper_particles": gripper_particles,
         "near_heuristic_fraction": float(near_heuristic_fraction),
+        "near_heuristic_spread": near_heuristic_spread,
     }
     try:
         _resume(path, handle, wanted)
@@ -164,6 +168,8 @@ def _resume(path: Path, handle: h5py.File, wanted: dict) -> None:
     """Checks an existing file's settings (or writes a new one's) and drops interrupted groups."""
     if "format_version" in handle.attrs:
         for key, value in wanted.items():
+            if key == "near_heuristic_spread" and wanted["near_heuristic_fraction"] == 0:
+                continue  # no episode is drawn near the heuristic: the spread is moot
             found = handle.attrs.get(key, ROOT_DEFAULTS.get(key))
             found = found.decode() if isinstance(found, bytes) else found
             if not (np.ndim(found) == 0 and found == value):

@@ -28,8 +28,15 @@ def test_near_heuristic_draws_come_after_the_uniform_ones():
     assert 10 <= len(near) <= 30
     assert mixed == [plan_episode(cell, "sweep", 0, i, near_heuristic_fraction=0.5) for i in range(40)]
     widths = {"y_m": 0.34, "h_m": 0.07, "d_m": 0.25, "theta_deg": 60.0}  # the collection cell's bounds
-    offsets = [p.heuristic_offsets[name] / width for p in near for name, width in widths.items()]
-    assert 0.08 < float(np.std(offsets)) < 0.25  # NEAR_HEURISTIC_SPREAD = 0.15 of each width
+    wide = [plan_episode(cell, "sweep", 0, i, 0.5, "wide") for i in range(40)]
+    wide = [p for p in wide if p.heuristic_offsets is not None]
+    offsets = [p.heuristic_offsets[name] / width for p in wide for name, width in widths.items()]
+    assert 0.08 < float(np.std(offsets)) < 0.25  # WIDE_STD_FRACTION = 0.15 of each width
+    # The default band: std 1 cm for lengths, 2.5 deg for angles, on the same draws.
+    lengths = [p.heuristic_offsets[name] for p in near for name in ("y_m", "h_m", "d_m")]
+    angles = [p.heuristic_offsets["theta_deg"] for p in near]
+    assert 0.006 < float(np.std(lengths)) < 0.015 and 1.2 < float(np.std(angles)) < 4.0
+    assert [p.index for p in wide] == [p.index for p in near]
 
 
 def test_collect_push_then_resume(tmp_path):
