@@ -132,8 +132,12 @@ class SkillPlanner:
         models = {skill: load_model(default_checkpoint(skill, kind)) for skill in demonstration.skills}
         return cls(cell, skills, demonstration, models)
 
-    def problem(self, skill: str, scene: SceneState) -> ProblemParts:
-        """The planning problem of ``skill`` from ``scene``."""
+    def problem(self, skill: str, scene: SceneState, settings=None) -> ProblemParts:
+        """The planning problem of ``skill`` from ``scene``.
+
+        ``settings``: anything with the planner section's ``cost`` (default: the cell's
+        ``planner``); the success thresholds are the cell's ``success`` section.
+        """
         goal = goals_for(self.demonstration, skill, scene)
         planning = model_scene(scene, self.models[skill])
         chosen = primitive(skill)
@@ -145,6 +149,9 @@ class SkillPlanner:
             scene=planning,
             goal=particles_goal,
             shelf=scene.shelf,
+            cost=getattr(settings, "cost", None) or self.cell.config.planner.cost,
+            max_tilt_deg=self.cell.config.success.max_tilt_deg,
+            in_shelf_margin_m=self.cell.config.success.in_shelf_margin_m,
         )
         return ProblemParts(problem, goal, particles_goal)
 
@@ -224,7 +231,7 @@ class SkillPlanner:
                 bound overrides give another).
             prior: Overrides the settings' ``prior`` (``heuristic`` or ``none``).
         """
-        parts = self.problem(skill, scene)
+        parts = self.problem(skill, scene, settings)
         if space is not None:
             parts = dataclasses.replace(parts, problem=dataclasses.replace(parts.problem, space=space))
         optimiser, budget = self.budget(skill, scale, settings)

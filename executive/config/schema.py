@@ -361,6 +361,12 @@ class PlannerBudget(StrictModel):
     # ``test_error``: keep the prior unless the model predicts a gain larger than its own
     # measured test MSE (models/checkpoints/test_errors.json); ``none``: the best prediction wins.
     trust_margin: Literal["test_error", "none"] = "test_error"
+    # What a plan minimises (models/planning/costs.py): ``keyframe``, the predicted distance
+    # to the demonstration's keyframe plus upright, inside and collision terms; ``success``,
+    # the predicted violation of the cell's success check (tilt above success.max_tilt_deg,
+    # corners beyond success.in_shelf_margin_m, the worst object), the keyframe cost only
+    # breaking ties.
+    cost: Literal["keyframe", "success"] = "keyframe"
     # Processes that score the search's candidates, one CPU core each (models/planning/rollout_pool.py):
     # the same plans bit for bit, 1.1-1.3x faster on 2 cores than torch's 2 threads in one
     # process. 0: score in the planning process. Started once per run, about 2 s, while the
@@ -379,6 +385,7 @@ class PlannerOverrides(StrictModel):
     prior_fraction: Annotated[float, Field(ge=0, le=1)] | None = None
     prior_spread: Annotated[float, Field(gt=0, le=1)] | None = None
     trust_margin: Literal["test_error", "none"] | None = None
+    cost: Literal["keyframe", "success"] | None = None
 
 
 class SkillFallback(StrictModel):

@@ -60,6 +60,7 @@ def _budget(budget: PlannerBudget) -> PlanBudget:
         budget.prior_fraction,
         budget.prior_spread,
         budget.trust_margin,
+        budget.cost,
     )
 
 

@@ -29,6 +29,7 @@ class PlanBudget:
         prior_spread: Their std, as a fraction of each bound's width.
         trust_margin: ``test_error`` (keep the prior unless the predicted gain exceeds the
             model's test MSE) or ``none``.
+        cost: What the plan minimises: ``keyframe`` or ``success`` (models/planning/costs.py).
     """
 
     optimizer: str
@@ -39,6 +40,7 @@ class PlanBudget:
     prior_fraction: float = 0.5
     prior_spread: float = 0.15
     trust_margin: str = "test_error"
+    cost: str = "keyframe"
 
 
 @dataclass(frozen=True)

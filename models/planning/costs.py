@@ -13,6 +13,16 @@ poses (:attr:`skills.primitive.Primitive.free_motion_poses`). NB: the dynamics m
 trained on motions the arm really made; a gripper sent down onto the item stops at contact
 in reality, while the model, which places the gripper where it was commanded, predicts the
 item moves regardless. The collision term rules those candidates out geometrically.
+
+With ``cost="success"`` (:attr:`PlanningProblem.cost`) the cost measures what the cell's
+success check (:mod:`executive.success_check`) judges, and the keyframe cost above only
+breaks ties: each object that must end inside the shelf gets a violation, its predicted
+tilt above ``max_tilt_deg`` in units of that threshold plus its worst bounding-box corner's
+protrusion beyond ``in_shelf_margin_m`` in units of that margin (the corners of its box moved
+by the rigid transform fitted to its predicted particles, measured exactly as the check
+measures them); the worst object's violation times ``SUCCESS_WEIGHT_M2`` is added. A
+predicted success costs its keyframe cost alone; a predicted failure costs at least that
+much more than any keyframe cost.
 """
 
 from __future__ import annotations
@@ -34,11 +44,17 @@ INSIDE_WEIGHT = 10.0
 COLLISION_WEIGHT_M2 = 0.01  # every approach pose fully inside something costs like 100 mm of error
 COLLISION_MARGIN_M = 0.004  # boxes shrunk by this much: grazing contact is not a collision
 UPRIGHT_WEIGHT_M2 = 0.01  # 1 - cos(10 deg) = 0.015 costs as much as 12 mm of position error
+SUCCESS_WEIGHT_M2 = 1.0  # a violation of one threshold costs as much as 1 m of position error
+COSTS = ("keyframe", "success")
 
 
 @dataclass(frozen=True)
 class PlanningProblem:
-    """Everything one plan needs (see the module docstring)."""
+    """Everything one plan needs (see the module docstring).
+
+    ``cost``: :data:`COSTS`; ``max_tilt_deg`` and ``in_shelf_margin_m``: the cell's success
+    check, which the ``success`` cost measures.
+    """
 
     primitive: Primitive
     context: SkillContext
@@ -46,6 +62,27 @@ class PlanningProblem:
     scene: PlanningScene
     goal: GoalParticles
     shelf: ShelfGeometry
+    cost: str = "keyframe"
+    max_tilt_deg: float = 10.0
+    in_shelf_margin_m: float = 0.01
+
+
+@dataclass(frozen=True)
+class PredictedOutcomes:
+    """What a batch of B candidates is predicted to do to the scene's M objects.
+
+    Attributes:
+        cost: (B,) the problem's cost (m^2).
+        tilt_deg: (B, M) each object's final tilt of its upright axis from vertical.
+        protrusion_m: (B, M) how far each object's worst box corner ends outside the shelf's
+            inner volume (0 inside), as :func:`executive.success_check.check_success` measures it.
+        particles: (B, M, P, 3) the predicted particles, world frame.
+    """
+
+    cost: torch.Tensor
+    tilt_deg: torch.Tensor
+    protrusion_m: torch.Tensor
+    particles: torch.Tensor
 
 
 def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
@@ -73,8 +110,66 @@ def _outside_m(particles: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
     )
 
 
+_CORNER_SIGNS = torch.tensor(
+    [[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)]
+)  # (8, 3), the order of skills.scene.ObjectState.corners_in_world_m
+
+
+def _protrusion_m(points: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
+    """How far the worst of ``points`` (..., N, 3) lies outside the inner volume (..., m, >= 0):
+    :meth:`skills.scene.ShelfGeometry.protrusion_m`, batched."""
+    c, s = torch.cos(torch.tensor(shelf.yaw_rad)), torch.sin(torch.tensor(shelf.yaw_rad))
+    relative = points - torch.tensor(shelf.position_in_world_m, dtype=points.dtype)
+    x = c * relative[..., 0] + s * relative[..., 1]
+    y = -s * relative[..., 0] + c * relative[..., 1]
+    z = relative[..., 2]
+    outside = torch.stack(
+        [-x, x - shelf.depth_m, y.abs() - shelf.width_m / 2, -z, z - shelf.inner_height_m], dim=-1
+    )
+    return outside.amax(dim=(-1, -2)).clamp_min(0.0)
+
+
+def object_outcomes(predicted: torch.Tensor, problem: PlanningProblem) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each object's final tilt (B, M, deg) and box-corner protrusion (B, M, m) in predicted
+    outcomes (B, M, P, 3): the rigid transform from its local particles to its predicted
+    particles, applied to its upright axis and to the 8 corners of its box."""
+    scene = problem.scene
+    count = predicted.shape[1]
+    local = scene.object_local_particles.to(predicted.dtype)
+    rotation, translation = fit_rigid_transform(local.expand(predicted.shape[0], -1, -1, -1), predicted)
+    axes = scene.object_upright_axis
+    up_z = rotation[:, torch.arange(count), 2, axes].abs().clamp(max=1.0)  # (B, M)
+    tilt_deg = torch.rad2deg(torch.acos(up_z))
+    half = scene.box_half_sizes_m[:count].to(predicted.dtype)  # objects come first among the boxes
+    corners = _CORNER_SIGNS.to(predicted.dtype) * half[:, None, :]  # (M, 8, 3)
+    world = torch.einsum("bmij,mkj->bmki", rotation, corners) + translation[:, :, None, :]
+    return tilt_deg, _protrusion_m(world, problem.shelf)
+
+
+def success_violation(tilt_deg: torch.Tensor, protrusion_m: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
+    """The worst judged object's violation (B,) of the success check (module docstring): 0 for
+    a predicted success. Judged: the objects that must end inside the shelf."""
+    judged = problem.goal.inside
+    if not bool(judged.any()):
+        return torch.zeros(tilt_deg.shape[0], dtype=tilt_deg.dtype)
+    over_tilt = torch.relu(tilt_deg - problem.max_tilt_deg) / problem.max_tilt_deg
+    margin = max(problem.in_shelf_margin_m, 1e-3)
+    over_protrusion = torch.relu(protrusion_m - problem.in_shelf_margin_m) / margin
+    return (over_tilt + over_protrusion)[:, judged].amax(-1)
+
+
 def outcome_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
-    """Costs (B,) of predicted outcomes (B, M, P, 3)."""
+    """Costs (B,) of predicted outcomes (B, M, P, 3) (the problem's ``cost``)."""
+    cost = keyframe_costs(predicted, problem)
+    if problem.cost == "success":
+        tilt_deg, protrusion_m = object_outcomes(predicted, problem)
+        cost = cost + SUCCESS_WEIGHT_M2 * success_violation(tilt_deg, protrusion_m, problem)
+    return cost
+
+
+def keyframe_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
+    """The keyframe costs (B,) of predicted outcomes (B, M, P, 3) (the module docstring's
+    first paragraph)."""
     goal = problem.goal
     squared = ((predicted - goal.particles) ** 2).sum(-1).mean(-1)  # (B, M)
     pose = goal.has_pose.to(predicted.dtype)
@@ -84,7 +179,7 @@ def outcome_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Te
     cost = cost + INSIDE_WEIGHT * (outside * inside).sum(-1) / inside.sum().clamp_min(1)
     stay = ~goal.has_pose
     if bool(stay.any()):
-        local = problem.scene.object_local_particles[stay]  # (S, P, 3)
+        local = problem.scene.object_local_particles[stay].to(predicted.dtype)  # (S, P, 3)
         rotation, _ = fit_rigid_transform(local.expand(predicted.shape[0], -1, -1, -1), predicted[:, stay])
         axes = problem.scene.object_upright_axis[stay]
         up_z = rotation[:, torch.arange(len(axes)), 2, axes]  # z component of each upright axis
@@ -125,6 +220,28 @@ def candidate_costs(
         problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
     )
     return outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions
+
+
+def predicted_outcomes(
+    model: torch.nn.Module,
+    problem: PlanningProblem,
+    normalised: torch.Tensor,
+    prefix_cache: dict | None = None,
+) -> PredictedOutcomes:
+    """The costs of normalised candidates (B, D), as :func:`candidate_costs`, with each
+    object's predicted final tilt and protrusion and the predicted particles."""
+    physical = problem.space.to_physical(normalised.to(torch.float64))
+    poses, layouts, predicted = _rolled(model, problem, physical, prefix_cache)
+    collisions = collision_fraction(
+        problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
+    )
+    tilt_deg, protrusion_m = object_outcomes(predicted, problem)
+    return PredictedOutcomes(
+        cost=outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions,
+        tilt_deg=tilt_deg,
+        protrusion_m=protrusion_m,
+        particles=predicted,
+    )
 
 
 def predict(
