@@ -9,8 +9,8 @@ the heuristic's for the episode's scene (:mod:`skills.heuristics`) plus Gaussian
 clipped into the bounds: uniform draws over the whole box rarely stand the objects up
 (sweep: 13 of 256 recorded episodes), so a model trained on them has never seen the outcome
 a planner wants. The offsets' spread (:data:`NEAR_HEURISTIC_SPREADS`): ``band`` (the
-default), a standard deviation of 1 cm for lengths and 2.5 deg for angles, the width of
-the band in which sweeps work; ``wide``, 15 % of each bound's width (datasets without the
+default), a standard deviation of 5 mm for lengths and 1.25 deg for angles (95 % of the
+draws within +-1 cm and +-2.5 deg: the band in which sweeps work); ``wide``, 15 % of each bound's width (datasets without the
 attribute). These draws come after the uniform ones, so f = 0 reproduces older datasets
 exactly. Sweep and push start from the settled
 scene; a skill with ``collection_prerequisites`` (transport: push) first runs them with
@@ -43,7 +43,7 @@ WORKSPACE_MARGIN_M = 0.10  # an object this far below the table top has left the
 RECORDED_GRIPPER_PARTICLES = 32  # the simulator's recorded finger points (8 in each of 4 finger boxes)
 _MAX_DRAWS = 100
 NEAR_HEURISTIC_SPREADS = ("band", "wide")
-BAND_STD_M, BAND_STD_DEG = 0.01, 2.5  # ``band``: std of the offsets, by the parameter's unit
+BAND_STD_M, BAND_STD_DEG = 0.005, 1.25  # ``band``: std of the offsets, by the parameter's unit
 WIDE_STD_FRACTION = 0.15  # ``wide``: std of the offsets, as a fraction of each bound's width
 
 

@@ -31,7 +31,7 @@ from executive.config.loading import CHECKPOINT_DIR, LoadedCell
 from models.dynamics.training import load_model
 from models.planning.costs import PlanningProblem, goal_error_mm
 from models.planning.optimisers import Budget, Prior
-from models.planning.planner import Plan, SecondOpinion, plan
+from models.planning.planner import Ensemble, Plan, SecondOpinion, plan
 from models.planning.rollout_pool import RolloutPool
 from models.planning.scene import GoalParticles, goal_particles, planning_scene
 from skills.context import SkillContext
@@ -59,11 +59,15 @@ def model_scene(scene: SceneState, model: torch.nn.Module):
     )
 
 
+COORDINATES = 3  # the test MSE is a mean over coordinates; the cost's squared distances sum them
+
+
 def trust_margin_m2(model: torch.nn.Module, trust_margin: str) -> float:
-    """A model's trust margin in cost units (m^2): its measured test MSE with
-    ``trust_margin="test_error"`` (0 if never measured), else 0."""
+    """A model's trust margin in cost units (m^2) with ``trust_margin="test_error"``: its
+    measured test error as a squared distance per particle, 3 x its test MSE (a mean over
+    particles and coordinates; 0 if never measured); else 0."""
     if trust_margin == "test_error" and getattr(model, "test_mse_mm2", None) is not None:
-        return float(model.test_mse_mm2) * 1e-6
+        return COORDINATES * float(model.test_mse_mm2) * 1e-6
     return 0.0
 
 
@@ -109,6 +113,8 @@ class SkillPlanner:
             heuristic (none by default).
         pool: Worker processes that score the searches' candidates (:mod:`models.planning.rollout_pool`;
             owned by the caller, who closes it); None scores them in this process.
+        ensembles: Per skill, further models that re-score each plan's best candidates
+            (:class:`models.planning.planner.Ensemble`; none by default).
     """
 
     def __init__(
@@ -119,10 +125,12 @@ class SkillPlanner:
         models: dict[str, torch.nn.Module],
         second_opinions: dict[str, torch.nn.Module] | None = None,
         pool: RolloutPool | None = None,
+        ensembles: dict[str, list[torch.nn.Module]] | None = None,
     ):
         self.cell, self.skills, self.demonstration, self.models = cell, skills, demonstration, models
         self.second_opinions = second_opinions or {}
         self.pool = pool
+        self.ensembles = ensembles or {}
 
     @classmethod
     def with_checkpoints(
@@ -207,6 +215,20 @@ class SkillPlanner:
         config = settings or self.cell.config.planner
         return SecondOpinion(model=model, problem=problem, margin=trust_margin_m2(model, config.trust_margin))
 
+    def ensemble(self, parts: ProblemParts, scene: SceneState) -> Ensemble | None:
+        """The further models' view of ``parts`` (each with the scene sampled as it sees it),
+        or None if the skill has none."""
+        members = self.ensembles.get(parts.problem.primitive.name, [])
+        if not members:
+            return None
+        views = []
+        for member in members:
+            planning = model_scene(scene, member)
+            goal = goal_particles(planning, parts.goal, item_inside=parts.problem.primitive.item_must_end_inside)
+            views.append((member, dataclasses.replace(parts.problem, scene=planning, goal=goal)))
+        config = self.cell.config.model
+        return Ensemble(tuple(views), top_k=config.ensemble_top_k, spread_weight=config.ensemble_spread_weight)
+
     def plan(
         self,
         skill: str,
@@ -243,6 +265,7 @@ class SkillPlanner:
             seed=seed,
             prior=self.prior(parts, prior, settings=settings),
             second_opinion=self.second_opinion(parts, scene, settings=settings),
+            ensemble=self.ensemble(parts, scene),
             pool=self.pool,
         )
         return result, parts
@@ -296,6 +319,21 @@ def load_planner_parts(cell: LoadedCell, kind: str | None = None):
             path = default_checkpoint(step.skill, config.model.second_opinion)
             second_opinions[step.skill] = _load(path, compile_propagation=False)  # 2 candidates a plan
     return demonstration, models, second_opinions
+
+
+def load_ensembles(cell: LoadedCell, kind: str | None = None) -> dict[str, list[torch.nn.Module]]:
+    """Per skill, the cell's ``model.ensemble`` members that exist as shipped checkpoints
+    (none when ``kind`` is not the cell's own model kind: the ensemble belongs to that model)."""
+    config = cell.config.model
+    if (kind or config.kind) != config.kind:
+        return {}
+    ensembles = {}
+    for step in cell.config.skills:
+        paths = [default_checkpoint(step.skill, member) for member in config.ensemble]
+        members = [_load(path, config.compile) for path in paths if path.exists()]
+        if members:
+            ensembles[step.skill] = members
+    return ensembles
 
 
 def start_pool(cell: LoadedCell, workers: int | None = None):

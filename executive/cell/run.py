@@ -196,7 +196,11 @@ def run_on_session(
         from executive.cell.planning import SkillPlanner
         from executive.cell.skills import CellSkills
 
-        planner = SkillPlanner(cell, CellSkills(cell, session.robot, session.perceive), *planned, pool=pool)
+        from executive.cell.planning import load_ensembles
+
+        planner = SkillPlanner(
+            cell, CellSkills(cell, session.robot, session.perceive), *planned, pool=pool, ensembles=load_ensembles(cell)
+        )
     services: TreeServices = CellServices(
         cell,
         session.robot,

@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--near-spread",
         choices=["band", "wide"],
         default="band",
-        help="how far from the heuristic: band (std 1 cm, 2.5 deg; default) or wide (15%% of each bound)",
+        help="how far from the heuristic: band (std 5 mm, 1.25 deg; default) or wide (15%% of each bound)",
     )
     parser.add_argument("--out", type=Path, required=True, help="dataset folder (resumed if it exists)")
     parser.set_defaults(handler=run)

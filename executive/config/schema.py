@@ -473,6 +473,14 @@ class ModelConfig(StrictModel):
     # by more than their own test errors (planner.trust_margin). Costs one 2-candidate
     # rollout of the second model per plan.
     second_opinion: Annotated[str, Field(pattern=r"^[a-z0-9_]+$")] | None = None
+    # Further models per skill that re-score each plan's best candidates with the first
+    # (models/planning/planner.py, Ensemble): checkpoint kinds of models/checkpoints/{skill}_{kind}.pt
+    # (e.g. ``ours_e1``); a skill without such a file plans with its one model. A candidate's
+    # cost is the members' mean plus ensemble_spread_weight x their std, and the best
+    # replaces the heuristic only if the members agree that it gains by more than that spread.
+    ensemble: list[Annotated[str, Field(pattern=r"^[a-z0-9_]+$")]] = []
+    ensemble_top_k: Annotated[int, Field(ge=1, le=1000)] = 16  # candidates the members score per plan
+    ensemble_spread_weight: Annotated[float, Field(ge=0, le=10)] = 1.0
 
 
 class IntRange(StrictModel):

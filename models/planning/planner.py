@@ -14,6 +14,14 @@ gain larger than its trust margin; with a :class:`SecondOpinion`, a second, inde
 trained model must predict a gain larger than its own margin too (a two-model committee:
 where two models disagree on which candidate is better, neither prediction is trusted).
 
+With an :class:`Ensemble` (further models of the same skill), the search's best candidates
+(``top_k`` of them, by the first model's cost) and the prior's centre are scored by every
+model; a candidate's ensemble cost is the members' mean plus ``spread_weight`` times their
+standard deviation, and the lowest wins. Its trust margin is the ensemble's disagreement,
+in the cost's own units: the best replaces the prior only if the members' mean predicted gain
+exceeds ``spread_weight`` times the standard deviation of their gains (the prior's
+``margin`` is then not used).
+
 Stopping: a plan checks its stop flag (``plan(stop=...)``, by default the flag of the thread
 it runs in, ``threading.current_thread().stop_event``, which the behavior tree's planning
 threads have) before each batch, and while it waits for a rollout worker; once it is set the
@@ -77,6 +85,22 @@ class SecondOpinion:
 
 
 @dataclass(frozen=True)
+class Ensemble:
+    """Further dynamics models of the same skill that re-score a search's best candidates.
+
+    Attributes:
+        members: Per further model, the model and its problem (the same skill, scene, goal and
+            parameter space, sampled for that model).
+        top_k: Candidates of the search (lowest cost by the first model) that the members score.
+        spread_weight: A candidate's ensemble cost is mean + ``spread_weight`` x std.
+    """
+
+    members: tuple[tuple[torch.nn.Module, PlanningProblem], ...]
+    top_k: int = 16
+    spread_weight: float = 1.0
+
+
+@dataclass(frozen=True)
 class Plan:
     """The result of one plan.
 
@@ -97,6 +121,10 @@ class Plan:
             the prior (cost units; None if it was not asked: no second opinion, or the
             model itself kept the prior).
         vetoed: The second opinion's gain fell short of its margin, so the prior was kept.
+        ensemble_size: Models whose costs chose the plan (1 without an ensemble).
+        ensemble_spread: Std of the chosen candidate's cost over the ensemble (None without one).
+        ensemble_gain: The ensemble's mean predicted gain of its best over the prior (None
+            without an ensemble or a prior).
     """
 
     parameters: dict[str, float]
@@ -111,6 +139,9 @@ class Plan:
     prior_cost: float | None = None
     second_opinion_gain: float | None = None
     vetoed: bool = False
+    ensemble_size: int = 1
+    ensemble_spread: float | None = None
+    ensemble_gain: float | None = None
 
     @property
     def decision(self) -> str:
@@ -147,6 +178,17 @@ class _Scorer:
         self.prefix_cache: dict = {}
         self.watched_cost: float | None = None
         self.should_stop = should_stop
+        self.best: list[tuple[float, torch.Tensor]] = []  # the lowest-cost candidates scored so far
+        self.keep = 0  # how many of them to keep (an ensemble's top_k)
+
+    def _remember(self, normalised: torch.Tensor, costs: torch.Tensor) -> None:
+        """Keeps the ``keep`` lowest-cost candidates scored so far (:attr:`best`)."""
+        if self.keep == 0 or not len(normalised):
+            return
+        values = costs.detach()
+        order = torch.argsort(values)[: self.keep]
+        merged = self.best + [(float(values[i]), normalised[i].detach().clone()) for i in order]
+        self.best = sorted(merged, key=lambda pair: pair[0])[: self.keep]
 
     def check_stop(self) -> None:
         """Raises :class:`PlanStopped` once the plan's stop flag is set."""
@@ -163,6 +205,7 @@ class _Scorer:
     def __call__(self, normalised: torch.Tensor) -> torch.Tensor:
         self.check_stop()
         costs = self._costs(normalised)
+        self._remember(normalised, costs)
         if self.watched_cost is None and self.watched is not None and len(normalised):
             if torch.equal(normalised[0].detach(), self.watched):
                 self.watched_cost = float(costs[0].detach())
@@ -217,6 +260,7 @@ def plan(
     seed: int = 0,
     prior: Prior | None = None,
     second_opinion: SecondOpinion | None = None,
+    ensemble: Ensemble | None = None,
     pool: RolloutPool | None = None,
     stop: Stop | None = None,
 ) -> Plan:
@@ -234,7 +278,8 @@ def plan(
     second opinion (2 candidates) stays in this process. The prior's cost comes from the
     search's first batch (:class:`_Scorer`). ``stop``: checked before each batch and while a
     worker scores one (None: the calling thread's ``stop_event``, if it has one; see the
-    module docstring).
+    module docstring). ``ensemble``: further models that re-score the search's best
+    candidates and decide between them and the prior (module docstring), in this process.
 
     Raises:
         PlanStopped: The stop flag was set before the plan ended.
@@ -243,6 +288,7 @@ def plan(
     generator = torch.Generator().manual_seed(seed)
     centre = None if prior is None else prior.centre.to(torch.float64)
     score = _Scorer(model, problem, pool, watched=centre, budget=budget, should_stop=stop_check(stop))
+    score.keep = ensemble.top_k if ensemble is not None and ensemble.members else 0
     score.check_stop()
     result = optimise(
         optimiser,
@@ -260,8 +306,14 @@ def plan(
         if prior_cost is None:  # a centre outside the box was clamped there
             with torch.no_grad():
                 prior_cost = float(candidate_costs(model, problem, centre[None], score.prefix_cache)[0])
-        if cost > prior_cost - prior.margin:
+        if score.keep == 0 and cost > prior_cost - prior.margin:
             chosen, cost, kept_prior = prior.centre, prior_cost, True
+    ensemble_spread = ensemble_gain = None
+    if score.keep:
+        score.check_stop()
+        chosen, cost, kept_prior, ensemble_spread, ensemble_gain = _ensemble_choice(
+            model, problem, ensemble, score, chosen, centre
+        )
     second_opinion_gain, vetoed = None, False
     score.check_stop()
     if prior is not None and not kept_prior and second_opinion is not None:
@@ -287,4 +339,38 @@ def plan(
         prior_cost=prior_cost,
         second_opinion_gain=second_opinion_gain,
         vetoed=vetoed,
+        ensemble_size=1 + (len(ensemble.members) if score.keep else 0),
+        ensemble_spread=ensemble_spread,
+        ensemble_gain=ensemble_gain,
     )
+
+
+def _ensemble_choice(model, problem: PlanningProblem, ensemble: Ensemble, score: _Scorer, best, centre):
+    """The ensemble's pick among the search's best candidates (and the prior's centre).
+
+    Returns:
+        (chosen normalised (D,), its ensemble cost, kept_prior, its cost's std over the
+        members, the mean predicted gain over the prior or None without a prior).
+    """
+    candidates = [normalised for _, normalised in score.best]
+    candidates.append(best.to(torch.float64))
+    if centre is not None:
+        candidates.append(centre)
+    batch = torch.stack([c.to(torch.float64) for c in candidates])
+    with torch.no_grad():
+        costs = torch.stack(
+            [candidate_costs(model, problem, batch, score.prefix_cache).double()]
+            + [candidate_costs(member, member_problem, batch).double() for member, member_problem in ensemble.members]
+        )  # (E, K)
+    weight = ensemble.spread_weight
+    mean, spread = costs.mean(0), costs.std(0, unbiased=False)
+    upper = mean + weight * spread
+    searched = len(candidates) - (centre is not None)
+    pick = int(torch.argmin(upper[:searched]))
+    if centre is None:
+        return batch[pick], float(upper[pick]), False, float(spread[pick]), None
+    gains = costs[:, -1] - costs[:, pick]  # per member: the prior's cost minus the pick's
+    gain = float(gains.mean())
+    if gain - weight * float(gains.std(unbiased=False)) <= 0:  # the members do not agree that it gains
+        return centre, float(upper[-1]), True, float(spread[-1]), gain
+    return batch[pick], float(upper[pick]), False, float(spread[pick]), gain

@@ -32,10 +32,10 @@ def test_near_heuristic_draws_come_after_the_uniform_ones():
     wide = [p for p in wide if p.heuristic_offsets is not None]
     offsets = [p.heuristic_offsets[name] / width for p in wide for name, width in widths.items()]
     assert 0.08 < float(np.std(offsets)) < 0.25  # WIDE_STD_FRACTION = 0.15 of each width
-    # The default band: std 1 cm for lengths, 2.5 deg for angles, on the same draws.
+    # The default band: std 5 mm for lengths, 1.25 deg for angles, on the same draws.
     lengths = [p.heuristic_offsets[name] for p in near for name in ("y_m", "h_m", "d_m")]
     angles = [p.heuristic_offsets["theta_deg"] for p in near]
-    assert 0.006 < float(np.std(lengths)) < 0.015 and 1.2 < float(np.std(angles)) < 4.0
+    assert 0.003 < float(np.std(lengths)) < 0.0075 and 0.6 < float(np.std(angles)) < 2.0
     assert [p.index for p in wide] == [p.index for p in near]
 
 

@@ -85,7 +85,7 @@ def test_the_trust_margin_keeps_the_heuristic_unless_the_predicted_gain_exceeds_
         planner = SkillPlanner(cell, skills, demonstration, models)
         parts = planner.problem("push", sim.state())
         prior = planner.prior(parts)
-        assert prior is not None and prior.margin == pytest.approx(models["push"].test_mse_mm2 * 1e-6)
+        assert prior is not None and prior.margin == pytest.approx(3 * models["push"].test_mse_mm2 * 1e-6)
         budget = Budget(samples=48, time_limit_s=60.0)
         free = plan(models["push"], parts.problem, optimiser="random_shooting", budget=budget,
                     prior=dataclasses.replace(prior, margin=0.0))  # fmt: skip
@@ -122,7 +122,7 @@ def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
     assert (
         opinion.problem.scene.object_particles.shape[1] == 16 != parts.problem.scene.object_particles.shape[1]
     )
-    assert opinion.margin == pytest.approx(second.test_mse_mm2 * 1e-6)
+    assert opinion.margin == pytest.approx(3 * second.test_mse_mm2 * 1e-6)  # per particle, summed over x, y, z
     prior = dataclasses.replace(planner.prior(parts), margin=0.0)
     budget = Budget(samples=48, time_limit_s=60.0)
 
@@ -140,3 +140,54 @@ def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
     assert vetoing.vetoed and vetoing.kept_prior and vetoing.cost == pytest.approx(vetoing.prior_cost)
     centre = parts.problem.space.to_physical(prior.centre)
     assert [vetoing.parameters[n] for n in parts.problem.space.names] == pytest.approx(centre.tolist())
+
+
+def test_an_ensemble_rescores_the_best_candidates_and_overrides_only_when_its_members_agree():
+    """Members identical to the model change nothing (spread 0: the best wins if it gains at
+    all); a different member's costs enter the mean and the spread, and its disagreement can
+    keep the prior."""
+    import dataclasses
+
+    from executive.cell.planning import default_checkpoint
+    from models.dynamics.training import load_model
+    from models.planning.costs import candidate_costs
+    from models.planning.optimisers import Budget
+    from models.planning.planner import Ensemble, plan
+
+    cell = load_cell("cell_configs/shelf_035.yaml")
+    demonstration = demonstration_for(("push", "transport"))
+    models = load_planner_parts(cell)[1]
+    other = load_model(default_checkpoint("push", "ours_p16"))
+    with SimCell(cell, SEEDS[0]) as sim:
+        skills = CellSkills(cell, SimRobot(sim), sim.state)
+        scene = sim.state()
+        planner = SkillPlanner(cell, skills, demonstration, models, ensembles={"push": [models["push"], other]})
+        parts = planner.problem("push", scene)
+        ensemble = planner.ensemble(parts, scene)
+    assert ensemble is not None and [m for m, _ in ensemble.members] == [models["push"], other]
+    prior = dataclasses.replace(planner.prior(parts), margin=0.0)
+    budget = Budget(samples=48, time_limit_s=60.0)
+
+    def planned(members, spread_weight=1.0):
+        chosen = None if members is None else Ensemble(members, top_k=8, spread_weight=spread_weight)
+        return plan(models["push"], parts.problem, optimiser="random_shooting", budget=budget, prior=prior,
+                    ensemble=chosen)  # fmt: skip
+
+    alone, twin = planned(None), planned((ensemble.members[0],))
+    assert twin.ensemble_size == 2 and twin.ensemble_spread == pytest.approx(0.0, abs=1e-9)
+    assert twin.parameters == pytest.approx(alone.parameters)
+    assert twin.kept_prior == (twin.ensemble_gain <= 0)  # the best is the prior itself, or it gains
+    mixed = planned(ensemble.members, spread_weight=0.0)  # spread 0: the mean decides
+    assert mixed.ensemble_size == 3
+    names = parts.problem.space.names
+    pair = parts.problem.space.to_normalised(
+        torch.tensor([[mixed.parameters[n] for n in names]], dtype=torch.float64)
+    )
+    pair = torch.cat([pair, prior.centre[None]])
+    with torch.no_grad():
+        costs = torch.stack([candidate_costs(m, p, pair).double() for m, p in ((models["push"], parts.problem), *ensemble.members)])
+    if not mixed.kept_prior:
+        assert mixed.ensemble_gain == pytest.approx(float((costs[:, 1] - costs[:, 0]).mean()), rel=1e-4, abs=1e-9)
+        assert mixed.ensemble_gain > 0
+    cautious = planned(ensemble.members, spread_weight=1e6)  # any disagreement keeps the prior
+    assert cautious.kept_prior
