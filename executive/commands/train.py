@@ -23,7 +23,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("train", help="train a dynamics model on a collected dataset")
     parser.add_argument("--skill", required=True, choices=skill_names())
     parser.add_argument("--model", required=True, choices=["ours", "robocraft", "object"])
-    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument(
+        "--data",
+        type=Path,
+        action="append",
+        required=True,
+        help="a dataset folder; give it again to train on several joined (each keeps its own split)",
+    )
     parser.add_argument(
         "--out", type=Path, required=True, help="checkpoint path (.pt); figures go beside it as .json"
     )
@@ -120,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
 
         try:
             # Another skill's dataset (or an unreadable one) is refused before any file is written.
-            dataset_attributes(args.data, skill=args.skill)
+            for folder in args.data:
+                dataset_attributes(folder, skill=args.skill)
         except DatasetError as error:
             print(f"error: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -173,7 +180,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _train(train, args: argparse.Namespace, out, overrides: dict, resume_file: Path) -> dict:
     return train(
-        args.data,
+        args.data[0] if len(args.data) == 1 else args.data,
         skill=args.skill,
         kind=args.model,
         out=out,

@@ -216,7 +216,7 @@ def _write_atomically(payload: dict, path: Path) -> None:
 
 
 def train(
-    data: str | Path,
+    data: str | Path | list[str | Path],
     *,
     skill: str,
     kind: str,
@@ -240,6 +240,8 @@ def train(
     """Trains one model for ``steps`` optimiser steps and writes its checkpoint to ``out``.
 
     Args:
+        data: A dataset folder, or several whose splits are joined (each folder's own split
+            by episode index, see :mod:`models.dynamics.dataset`).
         steps: Optimiser steps (the budget); ``epochs``, ``patience`` (epochs without a
             better validation loss) and ``time_budget_s`` (wall time) can stop it earlier.
         shuffle_mass: Train on masses shuffled between objects (the control of a mass model).
@@ -267,21 +269,25 @@ def train(
     if shuffle_mass and not overrides.get("mass_feature"):
         raise TrainingError("shuffle_mass is the control of a model with a mass feature (mass_feature=True)")
     resume_file = Path(resume_file) if resume_file is not None else resume_path(out)
+    folders = [data] if isinstance(data, (str, Path)) else list(data)
+    data = ",".join(str(folder) for folder in folders)  # the name of the joined data
     settings = {
-        "data": str(data), "skill": skill, "kind": kind, "seed": seed, "mode": mode,
+        "data": data, "skill": skill, "kind": kind, "seed": seed, "mode": mode,
         "learning_rate": learning_rate, "batch_size": batch_size, "episodes_per_batch": episodes_per_batch,
         "max_episodes": max_episodes, "shuffle_mass": shuffle_mass, "overrides": dict(sorted(overrides.items())),
     }  # fmt: skip
     torch.manual_seed(seed)
     generator = np.random.default_rng(seed)
     particles, gripper = overrides.get("particles_per_object"), overrides.get("gripper_particles")
-    recorded = load_dataset(data, "train", skill=skill)[1]
+    recorded = [episode for folder in folders for episode in load_dataset(folder, "train", skill=skill)[1]]
     recorded = recorded[:max_episodes] if max_episodes else recorded
     try:
         recorded = [gripper_subset(episode, gripper) for episode in recorded]
     except ValueError as error:
         raise TrainingError(str(error)) from None
-    validation_recorded = load_dataset(data, "validation", skill=skill)[1]
+    validation_recorded = [
+        episode for folder in folders for episode in load_dataset(folder, "validation", skill=skill)[1]
+    ]
     if shuffle_mass:
         recorded = shuffled_masses(recorded, seed)
         validation_recorded = shuffled_masses(validation_recorded, seed + 1)

@@ -82,6 +82,24 @@ def test_max_episodes_limits_the_training_data(dataset, tmp_path):
     assert limited_figures["train_transitions"] < full_figures["train_transitions"]
 
 
+def test_several_data_folders_train_as_one(dataset, tmp_path):
+    one, two = tmp_path / "one.pt", tmp_path / "two.pt"
+    for path, folders in ((one, [dataset]), (two, [dataset, dataset])):
+        data = [argument for folder in folders for argument in ("--data", str(folder))]
+        result = run_executive(
+            "train", "--skill", "push", "--model", "object", *data, "--out", str(path), "--steps", "1"
+        )
+        assert result.returncode == 0, result.stderr
+    single, joined = (json.loads(p.with_suffix(".json").read_text()) for p in (one, two))
+    assert joined["train_transitions"] == 2 * single["train_transitions"]
+    assert joined["data"] == f"{dataset},{dataset}"
+    missing = run_executive(
+        "train", "--skill", "push", "--model", "object", "--data", str(dataset), "--data", str(tmp_path / "none"),
+        "--out", str(tmp_path / "three.pt"),
+    )  # fmt: skip
+    assert missing.returncode == 2 and "none" in missing.stderr and "Traceback" not in missing.stderr
+
+
 def test_bad_checkpoint_is_a_clear_error(dataset, tmp_path):
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a checkpoint")
