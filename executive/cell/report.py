@@ -7,7 +7,10 @@ until goals exist); ``steps``: per skill step ``skill``, ``params``, ``status``,
 ``attempts``, ``fallbacks`` (what ran), ``plan_time_s``, ``predicted_error_mm``,
 ``achieved_error_mm`` (null where not applicable), ``parameter_source`` (``planner``,
 ``planner (kept the heuristic prior)``, ``planner (kept the heuristic prior, vetoed by the second
-opinion)``, ``heuristic``; null if not run); ``operator_request`` (null, or why the run
+opinion)``, ``heuristic``; null if not run), ``predicted_worst_tilt_deg`` (the plan's largest
+predicted final tilt of the objects that must end inside the shelf), ``predicted_success``
+(that prediction passes the success check's tilt and protrusion) and ``ensemble_size``
+(models whose costs chose the plan; all three null for heuristic parameters); ``operator_request`` (null, or why the run
 stopped for a person); ``interrupted`` (null, or the ``node``, ``step`` and ``tick`` a stop
 request preempted). ``--trials`` wraps reports as ``{"interrupted": ..., "trials": [...],
 "success_rate": x, "finished": n}`` (:func:`trials_report`): a trial a stop request
@@ -47,6 +50,9 @@ def not_run_step(skill: str) -> dict[str, Any]:
         "predicted_error_mm": None,
         "achieved_error_mm": None,
         "parameter_source": None,
+        "predicted_worst_tilt_deg": None,
+        "predicted_success": None,
+        "ensemble_size": None,
     }
 
 

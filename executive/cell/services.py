@@ -14,6 +14,7 @@ from executive.cell.skills import CellSkills
 from executive.config.loading import LoadedCell
 from executive.success_check import SuccessReport, check_success
 from executive.tree.records import PlannedParameters, SkillRequest
+from models.planning.costs import predicted_verdict
 from skills.execution import SkillExecution
 from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
@@ -84,6 +85,7 @@ class CellServices:
             space=ParameterSpace.from_bounds(request.skill, request.bounds_dict()),
         )
         with_prior = request.budget.prior != "none"
+        worst_tilt_deg, predicted_success = predicted_verdict(result.predicted_particles, parts.problem)
         return PlannedParameters(
             skill=request.skill,
             source="planner",
@@ -95,6 +97,9 @@ class CellServices:
             optimizer=result.optimiser,
             kept_prior=result.kept_prior if with_prior else None,
             vetoed=result.vetoed if with_prior else None,
+            predicted_worst_tilt_deg=worst_tilt_deg,
+            predicted_success=predicted_success,
+            ensemble_size=result.ensemble_size,
             problem=parts,
         )
 

@@ -84,6 +84,11 @@ class PlannedParameters:
             the gain); None for heuristics.
         vetoed: The prior was kept because the second-opinion model did not confirm the
             planned gain; None for heuristics.
+        predicted_worst_tilt_deg: The largest predicted final tilt of the objects that must
+            end inside the shelf, deg; None for heuristics.
+        predicted_success: The plan's predicted outcome passes the success check's tilt and
+            protrusion on those objects; None for heuristics.
+        ensemble_size: Models whose costs chose the plan; None for heuristics.
         problem: The planner's problem (for the achieved error); opaque to the tree.
     """
 
@@ -97,6 +102,9 @@ class PlannedParameters:
     optimizer: str | None = None
     kept_prior: bool | None = None
     vetoed: bool | None = None
+    predicted_worst_tilt_deg: float | None = None
+    predicted_success: bool | None = None
+    ensemble_size: int | None = None
     problem: Any = field(default=None, compare=False, repr=False)
 
     def summary(self) -> str:
@@ -183,6 +191,11 @@ class StepRecord:
         parameter_source: Where that attempt's parameters came from: ``planner``,
             ``planner (kept the heuristic prior)``, ``planner (kept the heuristic prior,
             vetoed by the second opinion)`` or ``heuristic``.
+        predicted_worst_tilt_deg: That attempt's plan's largest predicted tilt of the objects
+            that must end inside the shelf, deg (None for heuristics).
+        predicted_success: Whether that plan's predicted outcome passes the success check's
+            tilt and protrusion (None for heuristics).
+        ensemble_size: Models whose costs chose that plan (None for heuristics).
         reason: Why the last attempt failed.
         checks: The last verification's measurements.
         robot_time_s: Robot time of the last execution, s.
@@ -198,6 +211,9 @@ class StepRecord:
     predicted_error_mm: float | None = None
     achieved_error_mm: float | None = None
     parameter_source: str | None = None
+    predicted_worst_tilt_deg: float | None = None
+    predicted_success: bool | None = None
+    ensemble_size: int | None = None
     reason: str | None = None
     checks: dict[str, Any] = field(default_factory=dict)
     robot_time_s: float | None = None

@@ -221,6 +221,11 @@ class PlanSkill(CellLeaf):
                 if not planned.kept_prior
                 else "planner (kept the heuristic prior"
                 + (", vetoed by the second opinion)" if planned.vetoed else ")"),
+                predicted_worst_tilt_deg=None
+                if planned.predicted_worst_tilt_deg is None
+                else round(planned.predicted_worst_tilt_deg, 2),
+                predicted_success=planned.predicted_success,
+                ensemble_size=planned.ensemble_size,
             )
         self.feedback_message = planned.summary()
         return Status.SUCCESS

@@ -158,6 +158,18 @@ def success_violation(tilt_deg: torch.Tensor, protrusion_m: torch.Tensor, proble
     return (over_tilt + over_protrusion)[:, judged].amax(-1)
 
 
+def predicted_verdict(particles: torch.Tensor, problem: PlanningProblem) -> tuple[float | None, bool]:
+    """The success check on one predicted outcome (M, P, 3): the largest final tilt of the
+    objects that must end inside the shelf (deg; None if there are none), and whether every
+    one of them passes the check's tilt and protrusion."""
+    tilt_deg, protrusion_m = object_outcomes(particles[None].double(), problem)
+    judged = problem.goal.inside
+    if not bool(judged.any()):
+        return None, True
+    violation = float(success_violation(tilt_deg, protrusion_m, problem)[0])
+    return float(tilt_deg[0, judged].max()), violation == 0.0
+
+
 def outcome_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
     """Costs (B,) of predicted outcomes (B, M, P, 3) (the problem's ``cost``)."""
     cost = keyframe_costs(predicted, problem)
