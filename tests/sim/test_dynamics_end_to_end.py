@@ -83,19 +83,20 @@ def test_max_episodes_limits_the_training_data(dataset, tmp_path):
 
 
 def test_several_data_folders_train_as_one(dataset, tmp_path):
-    one, two = tmp_path / "one.pt", tmp_path / "two.pt"
-    for path, folders in ((one, [dataset]), (two, [dataset, dataset])):
-        data = [argument for folder in folders for argument in ("--data", str(folder))]
-        result = run_executive(
-            "train", "--skill", "push", "--model", "object", *data, "--out", str(path), "--steps", "1"
-        )
-        assert result.returncode == 0, result.stderr
-    single, joined = (json.loads(p.with_suffix(".json").read_text()) for p in (one, two))
-    assert joined["train_transitions"] == 2 * single["train_transitions"]
-    assert joined["data"] == f"{dataset},{dataset}"
+    from models.dynamics.training import load_episode_transitions
+
+    single = len(load_episode_transitions(dataset, "train", layout="corners")[0])
+    joined = tmp_path / "joined.pt"
+    result = run_executive(
+        "train", "--skill", "push", "--model", "object", "--data", str(dataset), "--data", str(dataset),
+        "--out", str(joined), "--steps", "1",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(joined.with_suffix(".json").read_text())
+    assert figures["train_transitions"] == 2 * single and figures["data"] == f"{dataset},{dataset}"
     missing = run_executive(
         "train", "--skill", "push", "--model", "object", "--data", str(dataset), "--data", str(tmp_path / "none"),
-        "--out", str(tmp_path / "three.pt"),
+        "--out", str(tmp_path / "other.pt"),
     )  # fmt: skip
     assert missing.returncode == 2 and "none" in missing.stderr and "Traceback" not in missing.stderr
 
