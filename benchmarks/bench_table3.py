@@ -14,7 +14,7 @@ Usage::
 
     python benchmarks/bench_table3.py [--jobs 2] [--out out/table3] [--cells shelf_035,setup_a]
         [--methods ours,ours_2skill,robocraft,heuristic,oracle] [--trials-scale 1.0]
-        [--second-opinion cell|none|KIND]
+        [--second-opinion cell|none|KIND] [--cost cell|keyframe|success] [--ensemble cell|none|KINDS]
 """
 
 from __future__ import annotations
@@ -40,7 +40,14 @@ METHODS = ("ours", "heuristic", "ours_2skill", "robocraft", "oracle")
 _print_lock = threading.Lock()
 
 
-def shards(cells: list[str], methods: list[str], scale: float, second_opinion: str = "cell") -> list[dict]:
+def shards(
+    cells: list[str],
+    methods: list[str],
+    scale: float,
+    second_opinion: str = "cell",
+    cost: str = "cell",
+    ensemble: str = "cell",
+) -> list[dict]:
     """Every shard, in priority order: cell by cell (shelf_035 first, with the oracle), each
     cell's methods, so an interrupted run has whole rows for the first cells."""
     out = []
@@ -59,7 +66,7 @@ def shards(cells: list[str], methods: list[str], scale: float, second_opinion: s
         else:
             arguments += ["--methods", method]
         if method != "heuristic":
-            arguments += ["--second-opinion", second_opinion]
+            arguments += ["--second-opinion", second_opinion, "--cost", cost, "--ensemble", ensemble]
         out.append({"name": f"{cell}_{method}", "method": method, "arguments": arguments})
     return out
 
@@ -137,6 +144,8 @@ def main() -> int:
         default="cell",
         help="bench control --second-opinion for the planned methods: cell (each cell's own), none, or a kind",
     )
+    parser.add_argument("--cost", default="cell", help="bench control --cost for the planned methods")
+    parser.add_argument("--ensemble", default="cell", help="bench control --ensemble for the planned methods")
     args = parser.parse_args()
     cells = [c.strip() for c in args.cells.split(",") if c.strip()]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -145,7 +154,7 @@ def main() -> int:
         print(f"error: unknown cells or methods {unknown}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    todo = shards(cells, methods, args.trials_scale, args.second_opinion)
+    todo = shards(cells, methods, args.trials_scale, args.second_opinion, args.cost, args.ensemble)
     print(f"{len(todo)} shards, {args.jobs} at a time; logs and JSON in {args.out}", flush=True)
     rows: dict = {}
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:

@@ -117,7 +117,9 @@ def main() -> int:
         )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"data": str(data), "replicates": args.replicates, "models": results}, indent=2))
+        args.json.write_text(
+            json.dumps({"data": str(data), "replicates": args.replicates, "models": results}, indent=2)
+        )
     return 0
 
 

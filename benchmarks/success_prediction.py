@@ -51,9 +51,9 @@ def _verdicts(rotations, centres, sizes, shelf, max_tilt_deg, margin_m):
         tilts.append(float(np.degrees(np.arccos(min(1.0, abs(rotation[2, 2]))))))
         protrusions.append(shelf.protrusion_m(centre + (SIGNS * np.asarray(size) / 2) @ rotation.T))
     tilts, protrusions = np.array(tilts), np.array(protrusions)
-    violation = np.maximum(tilts - max_tilt_deg, 0) / max_tilt_deg + np.maximum(protrusions - margin_m, 0) / max(
-        margin_m, 1e-3
-    )
+    violation = np.maximum(tilts - max_tilt_deg, 0) / max_tilt_deg + np.maximum(
+        protrusions - margin_m, 0
+    ) / max(margin_m, 1e-3)
     return tilts, protrusions, violation
 
 
@@ -139,7 +139,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", action="append", required=True, help="a sweep dataset folder (repeatable)")
     parser.add_argument(
-        "--checkpoints", nargs="+", action="append", required=True, help="one model or an ensemble (repeatable)"
+        "--checkpoints",
+        nargs="+",
+        action="append",
+        required=True,
+        help="one model or an ensemble (repeatable)",
     )
     parser.add_argument("--split", choices=["train", "validation", "test", "all"], default="test")
     parser.add_argument("--json", help="write the rows here")

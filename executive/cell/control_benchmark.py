@@ -196,7 +196,9 @@ def _method_cell(cell, method: str, chain: tuple[str, ...], prior: str | None):
     if kind != model.kind:
         # Another kind's shipped checkpoints; the cell's committee and named checkpoints
         # belong to its own kind.
-        model = model.model_copy(update={"kind": kind, "second_opinion": None, "checkpoints": {}})
+        model = model.model_copy(
+            update={"kind": kind, "second_opinion": None, "checkpoints": {}, "ensemble": []}
+        )
     planner = config.planner if prior is None else config.planner.model_copy(update={"prior": prior})
     steps = {step.skill: step for step in config.skills}
     update = {

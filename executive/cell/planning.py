@@ -224,10 +224,14 @@ class SkillPlanner:
         views = []
         for member in members:
             planning = model_scene(scene, member)
-            goal = goal_particles(planning, parts.goal, item_inside=parts.problem.primitive.item_must_end_inside)
+            goal = goal_particles(
+                planning, parts.goal, item_inside=parts.problem.primitive.item_must_end_inside
+            )
             views.append((member, dataclasses.replace(parts.problem, scene=planning, goal=goal)))
         config = self.cell.config.model
-        return Ensemble(tuple(views), top_k=config.ensemble_top_k, spread_weight=config.ensemble_spread_weight)
+        return Ensemble(
+            tuple(views), top_k=config.ensemble_top_k, spread_weight=config.ensemble_spread_weight
+        )
 
     def plan(
         self,

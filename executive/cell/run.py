@@ -196,13 +196,15 @@ def run_on_session(
     options.on_start(session, seed)
     planner = None
     if planned is not None:
-        from executive.cell.planning import SkillPlanner
+        from executive.cell.planning import SkillPlanner, load_ensembles
         from executive.cell.skills import CellSkills
 
-        from executive.cell.planning import load_ensembles
-
         planner = SkillPlanner(
-            cell, CellSkills(cell, session.robot, session.perceive), *planned, pool=pool, ensembles=load_ensembles(cell)
+            cell,
+            CellSkills(cell, session.robot, session.perceive),
+            *planned,
+            pool=pool,
+            ensembles=load_ensembles(cell),
         )
     services: TreeServices = CellServices(
         cell,

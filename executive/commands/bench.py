@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
@@ -48,6 +49,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="cell",
         metavar="KIND",
         help="the cell's model.second_opinion (default 'cell'), 'none', or a checkpoint kind (ours_p16)",
+    )
+    control.add_argument(
+        "--cost",
+        choices=["cell", "keyframe", "success"],
+        default="cell",
+        help="what the plans minimise: the cell's planner.cost (default), or override it",
+    )
+    control.add_argument(
+        "--ensemble",
+        default="cell",
+        metavar="KINDS",
+        help="the cell's model.ensemble (default 'cell'), 'none', or comma-separated checkpoint kinds (ours_e1,ours_e2)",
     )
     control.add_argument(
         "--workers",
@@ -103,6 +116,19 @@ def _bench(args: argparse.Namespace) -> int:
                 update={"second_opinion": None if args.second_opinion == "none" else args.second_opinion}
             )
             cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
+        if args.ensemble != "cell":
+            kinds = (
+                [] if args.ensemble == "none" else [k.strip() for k in args.ensemble.split(",") if k.strip()]
+            )
+            bad = [k for k in kinds if not re.fullmatch(r"[a-z0-9_]+", k)]
+            if bad:
+                print(f"error: --ensemble: not checkpoint kinds: {bad}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            model = cell.config.model.model_copy(update={"ensemble": kinds})
+            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
+        if args.cost != "cell":
+            planner = cell.config.planner.model_copy(update={"cost": args.cost})
+            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"planner": planner}))
         cells.append(cell)
     results = []
     from executive.cell.planning import start_pool

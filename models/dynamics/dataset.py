@@ -115,7 +115,10 @@ class Skipped:
     reason: str
 
 
-ROOT_DEFAULTS = {"near_heuristic_fraction": 0.0, "near_heuristic_spread": "wide"}  # root attributes that older files lack
+ROOT_DEFAULTS = {
+    "near_heuristic_fraction": 0.0,
+    "near_heuristic_spread": "wide",
+}  # root attributes that older files lack
 
 
 def open_for_writing(

@@ -146,7 +146,9 @@ def object_outcomes(predicted: torch.Tensor, problem: PlanningProblem) -> tuple[
     return tilt_deg, _protrusion_m(world, problem.shelf)
 
 
-def success_violation(tilt_deg: torch.Tensor, protrusion_m: torch.Tensor, problem: PlanningProblem) -> torch.Tensor:
+def success_violation(
+    tilt_deg: torch.Tensor, protrusion_m: torch.Tensor, problem: PlanningProblem
+) -> torch.Tensor:
     """The worst judged object's violation (B,) of the success check (module docstring): 0 for
     a predicted success. Judged: the objects that must end inside the shelf."""
     judged = problem.goal.inside

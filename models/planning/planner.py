@@ -360,7 +360,10 @@ def _ensemble_choice(model, problem: PlanningProblem, ensemble: Ensemble, score:
     with torch.no_grad():
         costs = torch.stack(
             [candidate_costs(model, problem, batch, score.prefix_cache).double()]
-            + [candidate_costs(member, member_problem, batch).double() for member, member_problem in ensemble.members]
+            + [
+                candidate_costs(member, member_problem, batch).double()
+                for member, member_problem in ensemble.members
+            ]
         )  # (E, K)
     weight = ensemble.spread_weight
     mean, spread = costs.mean(0), costs.std(0, unbiased=False)

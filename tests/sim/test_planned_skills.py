@@ -122,7 +122,9 @@ def test_a_second_opinion_that_does_not_confirm_the_gain_keeps_the_heuristic():
     assert (
         opinion.problem.scene.object_particles.shape[1] == 16 != parts.problem.scene.object_particles.shape[1]
     )
-    assert opinion.margin == pytest.approx(3 * second.test_mse_mm2 * 1e-6)  # per particle, summed over x, y, z
+    assert opinion.margin == pytest.approx(
+        3 * second.test_mse_mm2 * 1e-6
+    )  # per particle, summed over x, y, z
     prior = dataclasses.replace(planner.prior(parts), margin=0.0)
     budget = Budget(samples=48, time_limit_s=60.0)
 
@@ -161,7 +163,9 @@ def test_an_ensemble_rescores_the_best_candidates_and_overrides_only_when_its_me
     with SimCell(cell, SEEDS[0]) as sim:
         skills = CellSkills(cell, SimRobot(sim), sim.state)
         scene = sim.state()
-        planner = SkillPlanner(cell, skills, demonstration, models, ensembles={"push": [models["push"], other]})
+        planner = SkillPlanner(
+            cell, skills, demonstration, models, ensembles={"push": [models["push"], other]}
+        )
         parts = planner.problem("push", scene)
         ensemble = planner.ensemble(parts, scene)
     assert ensemble is not None and [m for m, _ in ensemble.members] == [models["push"], other]
@@ -185,9 +189,16 @@ def test_an_ensemble_rescores_the_best_candidates_and_overrides_only_when_its_me
     )
     pair = torch.cat([pair, prior.centre[None]])
     with torch.no_grad():
-        costs = torch.stack([candidate_costs(m, p, pair).double() for m, p in ((models["push"], parts.problem), *ensemble.members)])
+        costs = torch.stack(
+            [
+                candidate_costs(m, p, pair).double()
+                for m, p in ((models["push"], parts.problem), *ensemble.members)
+            ]
+        )
     if not mixed.kept_prior:
-        assert mixed.ensemble_gain == pytest.approx(float((costs[:, 1] - costs[:, 0]).mean()), rel=1e-4, abs=1e-9)
+        assert mixed.ensemble_gain == pytest.approx(
+            float((costs[:, 1] - costs[:, 0]).mean()), rel=1e-4, abs=1e-9
+        )
         assert mixed.ensemble_gain > 0
     cautious = planned(ensemble.members, spread_weight=1e6)  # any disagreement keeps the prior
     assert cautious.kept_prior
