@@ -41,3 +41,9 @@ def test_collect_refuses_a_zenoh_collection_cell_before_any_work(tmp_path):
         in result.stderr
     )
     assert not (tmp_path / "data").exists() or not any((tmp_path / "data").iterdir())
+
+
+def test_bench_control_refuses_an_ensemble_that_names_no_checkpoint_kinds_in_one_line():
+    result = run_executive("bench", "control", "cell_configs/shelf_035.yaml", "--ensemble", "ours_e1,../x")
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == ["error: --ensemble: not checkpoint kinds: ['../x']"]
