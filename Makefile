@@ -34,7 +34,7 @@ $(STAMP): pyproject.toml Makefile
 	# NOTE: robosuite without its declared deps: it asks for the GUI opencv-python, which would
 	# clash with opencv-python-headless; pyproject.toml lists its real needs instead.
 	$(BIN)/python -m pip install -q --no-deps robosuite==1.5.2
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev,rl]'
 	$(BIN)/python -m executive.environment_check
 	touch $(STAMP)
 

@@ -6,6 +6,14 @@ owns seeds, settling and state access. The env itself only turns a :class:`CellL
 a :class:`~executive.backends.sim.scene_sampling.SceneSample` into a MuJoCo model and puts
 the objects at their sampled poses on every reset.
 
+For people who use robosuite directly, ``robosuite.make("StowingCellEnv",
+cell="cell_configs/shelf_035.yaml", seed=0, robots="Kinova3")`` reads the cell file and
+samples the scene of ``seed`` itself. That env is robosuite's own: its actions are the
+cell's absolute world-frame OSC targets ``[x, y, z, rotation vector (3), gripper]`` (see
+:func:`arm_controller_config`), its reward is 0, and its objects start at their sampled
+poses, not settled (settling is :class:`~executive.backends.sim.cell.SimCell`'s). The cell's
+arm is a Kinova3 with a Robotiq85: any other ``robots`` is refused.
+
 Lifecycle: ``__init__`` builds the model for the given sample; ``set_scene(sample)`` then
 ``reset()`` moves to another sample (a rebuild only if :meth:`SceneSample.structure_key`
 changed, else a pose-only reset).
@@ -14,7 +22,9 @@ changed, else a pose-only reset).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,8 +35,9 @@ from robosuite.models.objects import CompositeObject
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import CustomMaterial
 
-from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample
+from executive.backends.sim.scene_sampling import ObjectSpec, SceneSample, sample_scene
 from executive.backends.sim.textures import GRID_LAYOUT, GRID_SIZE, texture_file
+from executive.config.loading import load_cell
 from executive.config.schema import CameraConfig, CellConfig
 from skills.geometry.rotations import matrix_to_quaternion, rotation_about
 
@@ -180,23 +191,67 @@ def _shelf_fixture(config: CellConfig) -> tuple[CompositeObject, np.ndarray, np.
     return fixture, position, matrix_to_quaternion(yaw)
 
 
+def check_robots(robots: str | Sequence[str]) -> None:
+    """Refuses any arm but the cell's (a Kinova3), in one line.
+
+    Raises:
+        ValueError: ``robots`` names another robot, or more than one.
+    """
+    names = [robots] if isinstance(robots, str) else list(robots)
+    if names != [ROBOT_NAME]:
+        raise ValueError(f"StowingCellEnv supports robots={ROBOT_NAME!r} only (got {robots!r})")
+
+
+def layout_and_scene_of(cell: str | Path, seed: int | None) -> tuple[CellLayout, SceneSample]:
+    """The layout of the cell file ``cell`` and its scene of ``seed`` (the file's own seed
+    when None), for ``robosuite.make``.
+
+    Raises:
+        executive.config.loading.ConfigError: The file is missing or invalid.
+        executive.backends.session.SceneError: The cell admits no scene for ``seed``.
+    """
+    loaded = load_cell(cell)
+    return CellLayout(config=loaded.config), sample_scene(
+        loaded, loaded.config.seed if seed is None else seed
+    )
+
+
 class StowingCellEnv(ManipulationEnv):
     """A stowing cell in robosuite.
+
+    Give either ``layout`` and ``scene`` (how :class:`~executive.backends.sim.cell.SimCell`
+    builds it) or ``cell`` and ``seed`` (``robosuite.make``; see the module docstring).
 
     Args:
         layout: The fixed cell.
         scene: The initial scene to build (its sizes define the model).
         has_offscreen_renderer: Create an offscreen GL context for camera images.
-        render_camera_names: Cameras robosuite should prepare for offscreen rendering.
+        cell: A cell file to read the layout and the scene from instead.
+        seed: With ``cell``: the scene's seed (the file's own when None).
+        robots: The arm; only ``"Kinova3"`` (the cell's) is accepted.
+
+    Raises:
+        ValueError: Another robot than the Kinova3.
+        TypeError: Neither (``layout``, ``scene``) nor ``cell`` given, or both.
     """
 
     def __init__(
         self,
-        layout: CellLayout,
-        scene: SceneSample,
+        layout: CellLayout | None = None,
+        scene: SceneSample | None = None,
         *,
         has_offscreen_renderer: bool = False,
+        cell: str | Path | None = None,
+        seed: int | None = None,
+        robots: str | Sequence[str] = ROBOT_NAME,
     ):
+        check_robots(robots)
+        if cell is not None:
+            if layout is not None or scene is not None:
+                raise TypeError("StowingCellEnv: give either cell= or layout and scene, not both")
+            layout, scene = layout_and_scene_of(cell, seed)
+        elif layout is None or scene is None:
+            raise TypeError("StowingCellEnv: give cell= (a cell file) or both layout and scene")
         self.layout = layout
         self.scene = scene
         self.objects: dict[str, CompositeObject] = {}
