@@ -80,6 +80,12 @@ def run(args: argparse.Namespace) -> int:
         return _bench(args)
 
 
+def _with_section(cell, section: str, **update):
+    """``cell`` with fields of its config's ``section`` (``model``, ``planner``) replaced."""
+    changed = getattr(cell.config, section).model_copy(update=update)
+    return dataclasses.replace(cell, config=cell.config.model_copy(update={section: changed}))
+
+
 def _bench(args: argparse.Namespace) -> int:
     from executive.cell.control_benchmark import METHODS, markdown, run_control, summarise
     from executive.cell.open import UnsupportedCellError
@@ -112,10 +118,9 @@ def _bench(args: argparse.Namespace) -> int:
             )
             return EXIT_BAD_INPUT
         if args.second_opinion != "cell":
-            model = cell.config.model.model_copy(
-                update={"second_opinion": None if args.second_opinion == "none" else args.second_opinion}
+            cell = _with_section(
+                cell, "model", second_opinion=None if args.second_opinion == "none" else args.second_opinion
             )
-            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
         if args.ensemble != "cell":
             kinds = (
                 [] if args.ensemble == "none" else [k.strip() for k in args.ensemble.split(",") if k.strip()]
@@ -124,11 +129,9 @@ def _bench(args: argparse.Namespace) -> int:
             if bad:
                 print(f"error: --ensemble: not checkpoint kinds: {bad}", file=sys.stderr)
                 return EXIT_BAD_INPUT
-            model = cell.config.model.model_copy(update={"ensemble": kinds})
-            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
+            cell = _with_section(cell, "model", ensemble=kinds)
         if args.cost != "cell":
-            planner = cell.config.planner.model_copy(update={"cost": args.cost})
-            cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"planner": planner}))
+            cell = _with_section(cell, "planner", cost=args.cost)
         cells.append(cell)
     results = []
     from executive.cell.planning import start_pool

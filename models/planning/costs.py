@@ -93,21 +93,22 @@ def goal_error_mm(particles: torch.Tensor, goal: GoalParticles) -> float:
     return float(squared.mean().sqrt()) * 1000.0
 
 
-def _outside_m(particles: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
-    """How far each particle (..., 3) lies outside the shelf's inner volume (m, >= 0)."""
+def _beyond_walls_m(points: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
+    """Signed distances (..., 5) of points (..., 3) beyond the inner volume's five faces
+    (the opening, the back, the side walls, the board, the top), in the shelf frame (m; > 0 outside)."""
     c, s = torch.cos(torch.tensor(shelf.yaw_rad)), torch.sin(torch.tensor(shelf.yaw_rad))
-    relative = particles - torch.tensor(shelf.position_in_world_m, dtype=particles.dtype)
+    relative = points - torch.tensor(shelf.position_in_world_m, dtype=points.dtype)
     x = c * relative[..., 0] + s * relative[..., 1]
     y = -s * relative[..., 0] + c * relative[..., 1]
     z = relative[..., 2]
-    relu = torch.relu
-    return (
-        relu(-x)
-        + relu(x - shelf.depth_m)
-        + relu(y.abs() - shelf.width_m / 2)
-        + relu(-z)
-        + relu(z - shelf.inner_height_m)
+    return torch.stack(
+        [-x, x - shelf.depth_m, y.abs() - shelf.width_m / 2, -z, z - shelf.inner_height_m], dim=-1
     )
+
+
+def _outside_m(particles: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
+    """How far each particle (..., 3) lies outside the shelf's inner volume (m, >= 0)."""
+    return torch.relu(_beyond_walls_m(particles, shelf)).sum(-1)
 
 
 _CORNER_SIGNS = torch.tensor(
@@ -118,15 +119,7 @@ _CORNER_SIGNS = torch.tensor(
 def _protrusion_m(points: torch.Tensor, shelf: ShelfGeometry) -> torch.Tensor:
     """How far the worst of ``points`` (..., N, 3) lies outside the inner volume (..., m, >= 0):
     :meth:`skills.scene.ShelfGeometry.protrusion_m`, batched."""
-    c, s = torch.cos(torch.tensor(shelf.yaw_rad)), torch.sin(torch.tensor(shelf.yaw_rad))
-    relative = points - torch.tensor(shelf.position_in_world_m, dtype=points.dtype)
-    x = c * relative[..., 0] + s * relative[..., 1]
-    y = -s * relative[..., 0] + c * relative[..., 1]
-    z = relative[..., 2]
-    outside = torch.stack(
-        [-x, x - shelf.depth_m, y.abs() - shelf.width_m / 2, -z, z - shelf.inner_height_m], dim=-1
-    )
-    return outside.amax(dim=(-1, -2)).clamp_min(0.0)
+    return _beyond_walls_m(points, shelf).amax(dim=(-1, -2)).clamp_min(0.0)
 
 
 def object_outcomes(predicted: torch.Tensor, problem: PlanningProblem) -> tuple[torch.Tensor, torch.Tensor]:
