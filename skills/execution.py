@@ -12,6 +12,14 @@ the item it watches the finger gap: fingers that close past the item's thickness
 item slipped out, and the skill stops and says so. The whole skill must finish within its
 ``timeout_s`` (the paper's T_skl).
 
+A recoverable fault (:class:`skills.robot.FaultKind`: an arm link touched a fixture, the item
+dropped out of the hand, the grasp closed on nothing) does not end the execution at once: it
+clears the robot's fault, backs the arm out through the key poses it had reached, in reverse
+(the way it came, which was free), and then fails with the fault in its reason and
+:attr:`ExecutionRecord.fault`, so the tree's retry and fallbacks take over from a safe pose.
+An unrecoverable fault, or one during the back-out, fails at once and leaves the fault set
+(the tree's fault guard then stops the run for the operator).
+
 After the last key pose (with ``settle``), the arm holds still while the scene settles: it
 perceives every :data:`SETTLE_STEP_S` and ends once no object moved more than
 :data:`SETTLE_TOLERANCE_M` / :data:`SETTLE_TOLERANCE_DEG` since the last look, or after
@@ -30,7 +38,18 @@ import numpy as np
 from skills.context import SkillContext
 from skills.parameter_spaces import ParameterSpace
 from skills.primitive import Primitive
-from skills.robot import GoalState, KeyPose, MotionGoal, PostureGoal, Robot, hold_goal
+from skills.robot import (
+    FaultKind,
+    GoalState,
+    GripperCommand,
+    KeyPose,
+    KeyPoseSettings,
+    MotionGoal,
+    PostureGoal,
+    Robot,
+    fault_kind_of,
+    hold_goal,
+)
 from skills.scene import SceneState
 
 SLIP_MARGIN_M = 0.006  # fingers closing this far past the item's thickness: it slipped out
@@ -39,6 +58,9 @@ SETTLE_STEP_S = 0.25  # robot time between two looks while the scene settles
 SETTLE_TOLERANCE_M = 0.002  # ... settled once no object moved more than this between looks
 SETTLE_TOLERANCE_DEG = 1.0  # ... nor turned more than this
 SETTLE_MAX_S = 3.0  # stop waiting after this long (the verification then measures what it finds)
+BACK_OUT_SPEED_M_S = 0.1  # backing out of a fault: slow, through the reached key poses in reverse
+BACK_OUT_POSE_TIMEOUT_S = 3.0  # per pose (robot time); a pose not reached in time is passed
+BACK_OUT_TIMEOUT_S = 12.0  # the whole back-out (robot time), beyond the skill's T_skl
 
 
 class ExecutionState(enum.Enum):
@@ -62,6 +84,9 @@ class ExecutionRecord:
         hang_length_m: Transport only: the hang length measured after the grasp.
         settle_s: Robot time spent waiting for the scene to settle after the last key pose.
         settled: Whether it settled within :data:`SETTLE_MAX_S` (None without settling).
+        fault: The recoverable fault it backed out of, or an unrecoverable one it stopped on
+            (None without a fault).
+        backed_out: Whether the back-out after a recoverable fault ended without a new fault.
     """
 
     key_poses: list[KeyPose] = field(default_factory=list)
@@ -71,6 +96,8 @@ class ExecutionRecord:
     hang_length_m: float | None = None
     settle_s: float = 0.0
     settled: bool | None = None
+    fault: FaultKind | None = None
+    backed_out: bool | None = None
 
 
 def _moved(before: SceneState, after: SceneState) -> tuple[float, float]:
@@ -136,6 +163,9 @@ class SkillExecution:
         self._phase = ""
         self._started_s = 0.0
         self._holding = False
+        self._goal_poses: tuple[KeyPose, ...] = ()  # the key poses of the current goal
+        self._path: list[KeyPose] = []  # key poses of earlier goals that were reached, in order
+        self._fault_reason: str | None = None  # while backing out: why
 
     # -- lifecycle ---------------------------------------------------------------------
 
@@ -154,12 +184,16 @@ class SkillExecution:
             return self.state
         status = self.robot.poll()
         now_s = self.robot.state().time_s
+        if self._phase == "back out":
+            return self._backing_out(status)
         if status.state is GoalState.RUNNING:
             if self._holding and self._slipped(status.key_pose_index):
                 self.robot.cancel()
                 label = self._current_labels[status.key_pose_index]
-                return self._finish(
-                    ExecutionState.FAILED, f"the item slipped out of the grasp at key pose '{label}'"
+                return self._back_out(
+                    FaultKind.DROPPED_ITEM,
+                    f"the item slipped out of the grasp at key pose '{label}'",
+                    status.key_pose_index,
                 )
             if now_s - self._started_s > self.timeout_s:
                 self.robot.cancel()
@@ -172,7 +206,15 @@ class SkillExecution:
         if status.state is GoalState.CANCELED:
             return self._finish(ExecutionState.CANCELED, status.reason or "canceled")
         if status.state is GoalState.FAILED:
-            return self._finish(ExecutionState.FAILED, f"{self._phase}: {status.reason}")
+            reason = f"{self._phase}: {status.reason}"
+            state = self.robot.state()
+            if state.fault is not None:
+                kind = fault_kind_of(state.fault_kind)
+                if kind.recoverable:
+                    return self._back_out(kind, reason, status.key_pose_index)
+                self.record.fault = kind
+            return self._finish(ExecutionState.FAILED, reason)
+        self._path.extend(self._goal_poses)
         return self._next_phase()
 
     @property
@@ -197,6 +239,7 @@ class SkillExecution:
         if isinstance(goal, MotionGoal):
             self.record.key_poses.extend(goal.key_poses)
             self._current_labels = [pose.label for pose in goal.key_poses]
+        self._goal_poses = goal.key_poses if isinstance(goal, MotionGoal) else ()
         self.robot.send_goal(goal)
 
     def _send_key_poses(self) -> None:
@@ -236,6 +279,7 @@ class SkillExecution:
                 return self._finish(ExecutionState.SUCCEEDED, None)
         self._last_look = scene
         self._phase = "settle"
+        self._goal_poses = ()  # a dwell adds nothing to the way back
         self._offset_s = now_s - self._started_s
         self.robot.send_goal(hold_goal(self.robot.state(), self.record.key_poses[-1].gripper, SETTLE_STEP_S))
         return self.state
@@ -244,9 +288,10 @@ class SkillExecution:
         thickness_m = float(self.context.item_size_m[2])
         gap_m = self.robot.state().fingerpad_distance_m
         if gap_m < thickness_m - SLIP_MARGIN_M:
-            return self._finish(
-                ExecutionState.FAILED,
+            return self._back_out(
+                FaultKind.MISSED_GRASP,
                 f"grasp missed: the fingers closed to {gap_m * 1000:.0f} mm on a {thickness_m * 1000:.0f} mm item",
+                None,
             )
         hang_m = self._measure_hang()
         self.record.hang_length_m = hang_m
@@ -258,6 +303,66 @@ class SkillExecution:
         self._release_index = next(i for i, pose in enumerate(goal.key_poses) if pose.label == "release")
         self._send("transport", goal)
         return self.state
+
+    def _back_out(self, kind: FaultKind, reason: str, failed_index: int | None) -> ExecutionState:
+        """Clears a recoverable fault and sends the arm back through the key poses it reached,
+        in reverse. ``failed_index``: the current goal's key pose it failed on (the poses
+        before it were reached); None when the whole current goal was done."""
+        self.record.fault = kind
+        if self.robot.state().fault is not None:
+            self.robot.clear_fault()
+            if self.robot.state().fault is not None:  # it did not clear: nothing more to try
+                return self._finish(
+                    ExecutionState.FAILED, f"{reason} ({kind.value}; the fault did not clear)"
+                )
+        reached = list(self._path)  # a finished goal's poses are in the path already
+        if failed_index is not None:
+            reached += self._goal_poses[:failed_index]
+        gripper = GripperCommand.OPEN if kind is not FaultKind.FIXTURE_CONTACT else None
+        poses = tuple(
+            KeyPose(
+                position_in_world_m=pose.position_in_world_m,
+                quaternion_wxyz_in_world=pose.quaternion_wxyz_in_world,
+                settings=KeyPoseSettings(
+                    f"back out: {pose.label}",
+                    gripper or self._gripper_now(),
+                    max_speed_m_s=BACK_OUT_SPEED_M_S,
+                    tolerance_m=0.02,
+                    tolerance_rad=0.1,
+                    timeout_s=BACK_OUT_POSE_TIMEOUT_S,
+                    required=False,
+                    must_rest=False,
+                ),
+            )
+            for pose in reversed(reached)
+        )
+        self._holding = False
+        self._fault_reason = f"{reason} ({kind.value})"
+        if not poses:
+            self.record.backed_out = True
+            return self._finish(
+                ExecutionState.FAILED, f"{self._fault_reason}; the arm holds where it stopped"
+            )
+        self._phase = "back out"
+        self._goal_poses = poses
+        self.robot.send_goal(MotionGoal(key_poses=poses, timeout_s=BACK_OUT_TIMEOUT_S))
+        return self.state
+
+    def _gripper_now(self) -> GripperCommand:
+        """The gripper command of the last key pose sent (what the gripper does now)."""
+        return self.record.key_poses[-1].gripper if self.record.key_poses else GripperCommand.OPEN
+
+    def _backing_out(self, status) -> ExecutionState:
+        if status.state is GoalState.RUNNING:
+            return self.state
+        if status.state is GoalState.FAILED and self.robot.state().fault is not None:
+            self.record.backed_out = False
+            self.record.fault = fault_kind_of(self.robot.state().fault_kind)
+            return self._finish(
+                ExecutionState.FAILED, f"{self._fault_reason}; backing out failed: {status.reason}"
+            )
+        self.record.backed_out = True
+        return self._finish(ExecutionState.FAILED, f"{self._fault_reason}; backed out along the approach")
 
     def _measure_hang(self) -> float:
         """Distance along the item's long axis from the grip site to its far end."""

@@ -175,6 +175,13 @@ class Primitive(ABC):
             Physical value of every parameter by name.
         """
 
+    def scene_limits(self, context: SkillContext) -> dict[str, tuple[float, float]]:
+        """The scene's limits on the parameters: (low, high) by name, physical units, for the
+        parameters whose feasible values depend on the walls, the free space or the gripper's
+        size (:func:`skills.feasibility.scene_space` intersects them with the cell's bounds).
+        ``low > high`` means that no value fits. Default: no limits."""
+        return {}
+
     @abstractmethod
     def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
         """What the skill was for, measured on the scenes before and after it.

@@ -7,6 +7,13 @@ progress of a motion it runs by itself. One goal at a time.
 Lifecycle of a goal: ``send_goal`` -> ``poll`` returns RUNNING ... until SUCCEEDED, FAILED
 (with a reason) or CANCELED (after ``cancel``). ``stop`` halts the arm at once and leaves it
 holding still; ``state`` reads the arm at any time.
+
+Faults are typed (:class:`FaultKind`). A recoverable one (the arm touched a fixture, the item
+dropped out of the hand, a grasp closed on nothing) ends the running skill: the execution
+clears it, backs the arm out along the way it came and fails the attempt, so the cell's retry
+and fallbacks take over (:mod:`skills.execution`). An unrecoverable one (the robot offline,
+stalled, an emergency stop, any other controller fault) stops the tree and asks the operator.
+A backend that cannot say which kind it has reports :attr:`FaultKind.CONTROLLER`.
 """
 
 from __future__ import annotations
@@ -21,6 +28,35 @@ class GripperCommand(enum.Enum):
 
     OPEN = "open"
     CLOSE = "close"
+
+
+class FaultKind(enum.Enum):
+    """Why the arm or a skill stopped; :attr:`recoverable` says who handles it."""
+
+    FIXTURE_CONTACT = "fixture_contact"  # an arm link touched the shelf, the table, a wall
+    DROPPED_ITEM = "dropped_item"  # the fingers closed past the item's thickness while carrying it
+    MISSED_GRASP = "missed_grasp"  # the grasp closed on nothing
+    OFFLINE = "offline"  # the robot's driver stopped answering
+    STALLED = "stalled"  # the arm does not move although commanded
+    EMERGENCY_STOP = "emergency_stop"
+    CONTROLLER = "controller"  # any other fault the arm's controller reports
+
+    @property
+    def recoverable(self) -> bool:
+        """The skill backs out and the cell's fallback runs (else: stop and ask the operator)."""
+        return self in RECOVERABLE_FAULTS
+
+
+RECOVERABLE_FAULTS = frozenset({FaultKind.FIXTURE_CONTACT, FaultKind.DROPPED_ITEM, FaultKind.MISSED_GRASP})
+
+
+def fault_kind_of(name: str | None) -> FaultKind:
+    """The kind named ``name`` (a :attr:`RobotState.fault_kind`); an unknown or missing name
+    is :attr:`FaultKind.CONTROLLER` (unrecoverable: the safe reading)."""
+    try:
+        return FaultKind(name)
+    except ValueError:
+        return FaultKind.CONTROLLER
 
 
 @dataclass(frozen=True)
@@ -161,6 +197,8 @@ class RobotState:
         joint_positions_rad: Arm joint positions.
         time_s: Robot clock.
         fault: A fault that stops all motion (collision, limit), or None.
+        fault_kind: Its :class:`FaultKind` value (None without a fault; a fault without a
+            kind reads as ``controller``, see :func:`fault_kind_of`).
     """
 
     position_in_world_m: tuple[float, float, float]
@@ -169,6 +207,7 @@ class RobotState:
     joint_positions_rad: tuple[float, ...]
     time_s: float
     fault: str | None = None
+    fault_kind: str | None = None
 
 
 class Robot(Protocol):

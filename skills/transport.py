@@ -50,6 +50,7 @@ ENTRY_CLEARANCE_M = 0.04  # item's lower end above its release height while ente
 WITHDRAW_M = 0.12  # straight up after release
 RETREAT_M = 0.10  # then back out in front of the shelf, so the next posture reset is short
 PHASE_2_FIRST_POSE = 5
+FINGER_CLEARANCE_M = 0.012  # a finger pad's thickness beside the item, across the slot
 TRANSPORT_RELEASE_HEIGHT_M = 0.015  # the heuristic's release height of the item's lower end
 
 
@@ -207,6 +208,17 @@ class Transport(Primitive):
     def heuristic_values(self, context: SkillContext) -> dict[str, float]:
         slot_centre = (float(context.free_start_m) + float(context.free_end_m)) / 2
         return {"y_m": slot_centre, "h_m": TRANSPORT_RELEASE_HEIGHT_M, "d_m": 0.0, "theta_deg": 0.0}
+
+    def scene_limits(self, context: SkillContext) -> dict[str, tuple[float, float]]:
+        """The item goes in beside the objects, not onto them, and with its fingers clear of
+        the free wall: its centre at least half its thickness plus ``FINGER_CLEARANCE_M``
+        from the free space's start and from the free wall."""
+        s = float(context.lean_sign)
+        half = float(context.shelf_width_m) / 2
+        room = float(context.item_size_m[2]) / 2 + FINGER_CLEARANCE_M
+        low_u = s * float(context.free_start_m) + room  # u: y times the lean sign (see Sweep)
+        high_u = half - room
+        return {"y_m": (low_u, high_u) if s > 0 else (-high_u, -low_u)}
 
     def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
         """The item inside the shelf (within ``in_shelf_margin_m``), upright (within

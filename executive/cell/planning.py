@@ -28,13 +28,13 @@ import torch
 from executive.backends.session import UnsupportedCellError
 from executive.cell.skills import CellSkills
 from executive.config.loading import CHECKPOINT_DIR, LoadedCell
-from models.dynamics.training import load_model
 from models.planning.costs import PlanningProblem, goal_error_mm
 from models.planning.optimisers import Budget, Prior
 from models.planning.planner import Ensemble, Plan, SecondOpinion, plan
 from models.planning.rollout_pool import RolloutPool
 from models.planning.scene import GoalParticles, goal_particles, planning_scene
 from skills.context import SkillContext
+from skills.feasibility import scene_space
 from skills.goals import Demonstration, SkillGoal, goals_for
 from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
@@ -132,14 +132,6 @@ class SkillPlanner:
         self.pool = pool
         self.ensembles = ensembles or {}
 
-    @classmethod
-    def with_checkpoints(
-        cls, cell: LoadedCell, skills: CellSkills, demonstration: Demonstration, kind: str = "ours"
-    ) -> SkillPlanner:
-        """A planner with the shipped ``kind`` checkpoint of every skill of the demonstration."""
-        models = {skill: load_model(default_checkpoint(skill, kind)) for skill in demonstration.skills}
-        return cls(cell, skills, demonstration, models)
-
     def problem(self, skill: str, scene: SceneState, settings=None) -> ProblemParts:
         """The planning problem of ``skill`` from ``scene``.
 
@@ -150,10 +142,11 @@ class SkillPlanner:
         planning = model_scene(scene, self.models[skill])
         chosen = primitive(skill)
         particles_goal = goal_particles(planning, goal, item_inside=chosen.item_must_end_inside)
+        context = self.skills.context(scene)
         problem = PlanningProblem(
             primitive=chosen,
-            context=self.skills.context(scene),
-            space=self.skills.space(skill),
+            context=context,
+            space=scene_space(skill, context, self.skills.space(skill)),
             scene=planning,
             goal=particles_goal,
             shelf=scene.shelf,
@@ -254,12 +247,14 @@ class SkillPlanner:
             settings: The budget and prior settings, anything with the planner section's
                 fields (default: the cell's ``planner``; the tree passes its request's).
             space: The parameter space (default: the cell's bounds of ``skill``; a fallback's
-                bound overrides give another).
+                bound overrides give another); either way narrowed to what the scene allows
+                (:func:`skills.feasibility.scene_space`).
             prior: Overrides the settings' ``prior`` (``heuristic`` or ``none``).
         """
         parts = self.problem(skill, scene, settings)
         if space is not None:
-            parts = dataclasses.replace(parts, problem=dataclasses.replace(parts.problem, space=space))
+            narrowed = scene_space(skill, parts.problem.context, space)
+            parts = dataclasses.replace(parts, problem=dataclasses.replace(parts.problem, space=narrowed))
         optimiser, budget = self.budget(skill, scale, settings)
         result = plan(
             self.models[skill],

@@ -6,6 +6,7 @@ from py_trees.common import Status
 
 from executive.tree import keys
 from executive.tree.leaf import CellLeaf
+from skills.robot import fault_kind_of
 
 
 class BeginAttempt(CellLeaf):
@@ -81,17 +82,28 @@ class AbortRun(CellLeaf):
 
 
 class RobotFaultGuard(CellLeaf):
-    """Ticked before the task every tick: FAILURE (stopping the tree) once the robot faults."""
+    """Ticked before the task every tick: FAILURE (stopping the tree) once the robot has an
+    unrecoverable fault (:class:`skills.robot.FaultKind`), or a recoverable one that is still
+    set a tick after it was first seen. A recoverable fault is the running skill's to handle:
+    its execution clears it within the tick it polls it and backs out
+    (:mod:`skills.execution`); one nobody clears (it came while no skill ran, or the back-out
+    faulted again) stops the tree like any other."""
 
     reticked_every_tick = True  # the run log reports it only when its status changes
 
     def __init__(self, name: str):
         super().__init__(name, None, writes=(keys.STOP_REASON,))
+        self._recoverable_seen = False
 
     def update(self) -> Status:
         """Called every tick; reads the robot's state only (cheap)."""
-        fault = self.services.robot_state().fault
+        state = self.services.robot_state()
+        fault = state.fault
         if fault is None:
+            self._recoverable_seen = False
+            return Status.SUCCESS
+        if fault_kind_of(state.fault_kind).recoverable and not self._recoverable_seen:
+            self._recoverable_seen = True  # the skill's execution gets this tick to handle it
             return Status.SUCCESS
         self.services.stop_robot()
         self.write(keys.STOP_REASON, f"robot fault: {fault}")

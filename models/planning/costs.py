@@ -12,7 +12,9 @@ gripper's particles that lie inside an object or fixture box at the primitive's 
 poses (:attr:`skills.primitive.Primitive.free_motion_poses`). NB: the dynamics model was
 trained on motions the arm really made; a gripper sent down onto the item stops at contact
 in reality, while the model, which places the gripper where it was commanded, predicts the
-item moves regardless. The collision term rules those candidates out geometrically.
+item moves regardless. The collision term rules those candidates out geometrically; a
+gripper particle inside a fixture's box (a wall, the board, the table) at an approach pose
+rejects the candidate outright (``FIXTURE_REJECTION_M2``, more than any outcome costs).
 
 With ``cost="success"`` (:attr:`PlanningProblem.cost`) the cost measures what the cell's
 success check (:mod:`executive.success_check`) judges, and the keyframe cost above only
@@ -42,6 +44,9 @@ from skills.scene import ShelfGeometry
 
 INSIDE_WEIGHT = 10.0
 COLLISION_WEIGHT_M2 = 0.01  # every approach pose fully inside something costs like 100 mm of error
+# A gripper particle inside a fixture (a wall, the board, the table) at an approach pose:
+# the candidate is rejected, costing more than any outcome can (SUCCESS_WEIGHT_M2 is 1).
+FIXTURE_REJECTION_M2 = 100.0
 COLLISION_MARGIN_M = 0.004  # boxes shrunk by this much: grazing contact is not a collision
 UPRIGHT_WEIGHT_M2 = 0.01  # 1 - cos(10 deg) = 0.015 costs as much as 12 mm of position error
 SUCCESS_WEIGHT_M2 = 1.0  # a violation of one threshold costs as much as 1 m of position error
@@ -194,11 +199,24 @@ def keyframe_costs(predicted: torch.Tensor, problem: PlanningProblem) -> torch.T
     return cost
 
 
-def collision_fraction(problem: PlanningProblem, positions_m, quaternions_wxyz, layouts) -> torch.Tensor:
-    """Mean fraction (B,) of gripper particles inside a box over the approach poses."""
+def approach_penalty(problem: PlanningProblem, positions_m, quaternions_wxyz, layouts) -> torch.Tensor:
+    """The collision terms of the cost (B,): ``COLLISION_WEIGHT_M2`` x the collision fraction
+    plus ``FIXTURE_REJECTION_M2`` where the gripper would enter a fixture."""
+    inside = _inside_boxes(problem, positions_m, quaternions_wxyz, layouts)
+    if inside is None:
+        return torch.zeros(positions_m.shape[0])
+    objects = problem.scene.object_particles.shape[0]
+    fraction = inside.any(-1).float().mean((-1, -2))
+    fixture = inside[..., objects:].any(-1).any(-1).any(-1)
+    return COLLISION_WEIGHT_M2 * fraction + FIXTURE_REJECTION_M2 * fixture.float()
+
+
+def _inside_boxes(problem: PlanningProblem, positions_m, quaternions_wxyz, layouts) -> torch.Tensor | None:
+    """(B, A, G, Q): gripper particle g at approach pose a inside box q (objects, then
+    fixtures, each shrunk by ``COLLISION_MARGIN_M``); None without approach poses."""
     count = problem.primitive.free_motion_poses
     if count == 0:
-        return torch.zeros(positions_m.shape[0])
+        return None
     scene = problem.scene
     # (B, A, G, 3) gripper particles at the approach poses (layout of each pose).
     particles = positions_m[:, :count, None].float() + rotate_vector(
@@ -206,8 +224,7 @@ def collision_fraction(problem: PlanningProblem, positions_m, quaternions_wxyz, 
     )
     offsets = particles[:, :, :, None] - scene.box_centres_m  # (B, A, G, Q, 3)
     local = torch.einsum("bagqi,qij->bagqj", offsets, scene.box_rotations)  # in each box's frame
-    inside = ((local.abs() < (scene.box_half_sizes_m - COLLISION_MARGIN_M).clamp_min(0)).all(-1)).any(-1)
-    return inside.float().mean((-1, -2))
+    return (local.abs() < (scene.box_half_sizes_m - COLLISION_MARGIN_M).clamp_min(0)).all(-1)
 
 
 def candidate_costs(
@@ -223,10 +240,8 @@ def candidate_costs(
     """
     physical = problem.space.to_physical(normalised.to(torch.float64))
     poses, layouts, predicted = _rolled(model, problem, physical, prefix_cache)
-    collisions = collision_fraction(
-        problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
-    )
-    return outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions
+    penalty = approach_penalty(problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts)
+    return outcome_costs(predicted, problem) + penalty
 
 
 def predicted_outcomes(
@@ -239,12 +254,10 @@ def predicted_outcomes(
     object's predicted final tilt and protrusion and the predicted particles."""
     physical = problem.space.to_physical(normalised.to(torch.float64))
     poses, layouts, predicted = _rolled(model, problem, physical, prefix_cache)
-    collisions = collision_fraction(
-        problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts
-    )
+    penalty = approach_penalty(problem, poses.positions_in_world_m, poses.quaternions_wxyz_in_world, layouts)
     tilt_deg, protrusion_m = object_outcomes(predicted, problem)
     return PredictedOutcomes(
-        cost=outcome_costs(predicted, problem) + COLLISION_WEIGHT_M2 * collisions,
+        cost=outcome_costs(predicted, problem) + penalty,
         tilt_deg=tilt_deg,
         protrusion_m=protrusion_m,
         particles=predicted,

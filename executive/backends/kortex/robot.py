@@ -72,6 +72,7 @@ from executive.backends.kortex.connection import (
 )
 from executive.backends.kortex.frames import BaseFrame, tool_frame_problem
 from skills.robot import (
+    FaultKind,
     GoalState,
     GoalStatus,
     GripperCommand,
@@ -171,6 +172,7 @@ class KortexRobot:
             raise KortexError(problem)
         self._epoch_s = clock()
         self._fault: str | None = None
+        self._fault_kind: FaultKind | None = None
         self._fault_grace_until_s = -math.inf
         self._goal: MotionGoal | PostureGoal | None = None
         self._goal_counter = 0
@@ -256,12 +258,13 @@ class KortexRobot:
         try:
             self.connection.apply_emergency_stop()
         except KortexError as error:
-            self._latch(f"ApplyEmergencyStop failed: {error}")
+            self._latch(f"ApplyEmergencyStop failed: {error}", FaultKind.OFFLINE)
             raise
         if self._action_running:
             self._expected_aborts += 1  # it aborts
         self._action_running = False
         self._fault = "emergency stop applied (clear_fault to move again)"
+        self._fault_kind = FaultKind.EMERGENCY_STOP
         if self._status is not None and self._status.state is GoalState.RUNNING:
             self._end(GoalState.FAILED, "emergency stop")
 
@@ -272,6 +275,7 @@ class KortexRobot:
             self._fault = f"{self._fault or 'fault'}; ClearFaults failed: {error}"
             return
         self._fault = None
+        self._fault_kind = None
         self._expected_aborts = 0
         self._fault_grace_until_s = self._clock() + CLEAR_FAULT_GRACE_S
 
@@ -289,6 +293,7 @@ class KortexRobot:
             joint_positions_rad=tuple(_wrap_rad(math.radians(v)) for v in feedback.actuator_positions_deg),
             time_s=self._feedback_s - self._epoch_s,
             fault=self._fault,
+            fault_kind=None if self._fault is None else (self._fault_kind or FaultKind.CONTROLLER).value,
         )
 
     # -- reading the arm ---------------------------------------------------------------
@@ -302,7 +307,7 @@ class KortexRobot:
             feedback = self.connection.refresh_feedback()
             events = self.connection.take_action_events()
         except KortexError as error:
-            self._latch(f"Kortex API error: {error}")
+            self._latch(f"Kortex API error: {error}", FaultKind.OFFLINE)
             return
         self._feedback = feedback
         self._feedback_s = self._clock()
@@ -333,10 +338,13 @@ class KortexRobot:
                 details = f": {event.abort_details}" if event.abort_details else ""
                 self._latch(f"Kortex aborted the motion ({event.event}{details})")
 
-    def _latch(self, fault: str) -> None:
-        """Latches ``fault`` (the first one stays until cleared) and fails a running goal."""
+    def _latch(self, fault: str, kind: FaultKind = FaultKind.CONTROLLER) -> None:
+        """Latches ``fault`` of ``kind`` (the first one stays until cleared) and fails a running
+        goal. The arm's own fault banks are not decoded, so they read as ``controller``
+        (unrecoverable); a failed Kortex call reads as ``offline``."""
         if self._fault is None:
             self._fault = fault
+            self._fault_kind = kind
         if self._status is not None and self._status.state is GoalState.RUNNING:
             self._end(GoalState.FAILED, fault)
 
@@ -361,7 +369,7 @@ class KortexRobot:
         try:
             function(*args)
         except KortexError as error:
-            self._latch(f"Kortex API error: {what}: {error}")
+            self._latch(f"Kortex API error: {what}: {error}", FaultKind.OFFLINE)
             return False
         return True
 
@@ -372,7 +380,7 @@ class KortexRobot:
         try:
             self.connection.stop()
         except KortexError as error:
-            self._latch(f"Kortex API error: Stop: {error}")
+            self._latch(f"Kortex API error: Stop: {error}", FaultKind.OFFLINE)
             return f"Stop failed: {error}"
         if self._action_running:
             self._expected_aborts += 1

@@ -12,7 +12,10 @@ asked, the fingers have stopped moving. Posture goals run a joint-space PD law w
 compensation on the arm's torque actuators, then hand back to OSC at the reached pose.
 
 Safety: any contact of an arm link (not the gripper) with the shelf, the table or the
-robot's own mount is a fault that fails the goal and holds the arm.
+robot's own mount is a fault (``fixture_contact``, recoverable: :class:`skills.robot.FaultKind`)
+that fails the goal and holds the arm. For :data:`CLEAR_FAULT_GRACE_S` of robot time after
+``clear_fault`` contacts are not faults, so the arm can back out of the contact it faulted on
+(a real Gen3 likewise does not re-read its fault state right after ClearFaults).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from executive.backends.sim.cell import SimCell
-from skills.robot import GoalState, GoalStatus, GripperCommand, MotionGoal, PostureGoal, RobotState
+from skills.robot import FaultKind, GoalState, GoalStatus, GripperCommand, MotionGoal, PostureGoal, RobotState
 
 REST_SPEED_M_S = 0.02  # the grip site counts as at rest below this speed
 MAX_ANGULAR_SPEED_RAD_S = 1.2  # orientation setpoint speed
@@ -33,16 +36,12 @@ FINGER_REST_SPEED_RAD_S = 0.05  # finger joints count as stopped below this spee
 FINGER_REST_STEPS = 3  # ... for this many control steps
 POSTURE_KP = 120.0  # joint PD gains of posture goals (per unit inertia-free torque)
 POSTURE_KD = 25.0
+CLEAR_FAULT_GRACE_S = 1.0  # robot time after clear_fault during which contacts are not faults
 
 
 def _quat_to_rotation(quaternion_wxyz) -> Rotation:
     w, x, y, z = quaternion_wxyz
     return Rotation.from_quat([x, y, z, w])
-
-
-def _rotation_to_quat(rotation: Rotation) -> tuple[float, float, float, float]:
-    x, y, z, w = rotation.as_quat()
-    return (float(w), float(x), float(y), float(z))
 
 
 class SimRobot:
@@ -61,6 +60,7 @@ class SimRobot:
         self._status: GoalStatus | None = None
         self._gripper_action = -1.0
         self._fault: str | None = None
+        self._contact_grace_until_s = -math.inf
         self.on_key_pose_reached: Callable[[str], None] | None = None  # e.g. a data recorder
         self._bind()
         self.home_posture_rad = tuple(float(v) for v in self.sim.env.robots[0].init_qpos)
@@ -139,6 +139,7 @@ class SimRobot:
 
     def clear_fault(self) -> None:
         self._fault = None
+        self._contact_grace_until_s = self._time_s() + CLEAR_FAULT_GRACE_S
 
     def state(self) -> RobotState:
         gripper = self.sim.gripper_state()
@@ -149,6 +150,7 @@ class SimRobot:
             joint_positions_rad=tuple(float(v) for v in self.sim.data.qpos[self._arm_qpos]),
             time_s=self._time_s(),
             fault=self._fault,
+            fault_kind=None if self._fault is None else FaultKind.FIXTURE_CONTACT.value,
         )
 
     # -- helpers for scripts and tests -------------------------------------------------
@@ -190,6 +192,8 @@ class SimRobot:
         self.sim.env.step(action)
 
     def _arm_contact(self) -> str | None:
+        if self._time_s() < self._contact_grace_until_s:
+            return None
         data = self.sim.data
         for index in range(data.ncon):
             contact = data.contact[index]

@@ -39,6 +39,7 @@ from skills.robot import (
     MotionGoal,
     PostureGoal,
     RobotState,
+    fault_kind_of,
 )
 from skills.scene import GripperState, ObjectState, SceneState, ShelfGeometry
 
@@ -175,6 +176,9 @@ GoalId = Annotated[str, Field(pattern=ID_PATTERN)]
 Seed = Annotated[int, Field(ge=0, lt=2**32)]
 Joints = Annotated[tuple[Finite, ...], Field(min_length=1, max_length=MAX_JOINTS)]
 Role = Literal["shelf", "item", "fixture"]
+FaultKindName = Literal[
+    "fixture_contact", "dropped_item", "missed_grasp", "offline", "stalled", "emergency_stop", "controller"
+]
 BoxSide = Annotated[float, Field(ge=1e-4, le=10.0, allow_inf_nan=False)]  # m; a cell's rules bound it further
 BoxMass = Annotated[float, Field(gt=0, le=1000.0, allow_inf_nan=False)]  # kg
 UNIT_QUATERNION_TOLERANCE = 1e-3
@@ -255,6 +259,9 @@ class RobotStateMessage(Message):
     joint_positions_rad: Joints
     time_s: Finite
     fault: Text | None
+    # skills.robot.FaultKind's value (null without a fault; absent or null with one reads as
+    # "controller", unrecoverable).
+    fault_kind: FaultKindName | None = None
 
 
 class ObjectMessage(Message):
@@ -789,6 +796,7 @@ def robot_state_to_message(state: RobotState) -> RobotStateMessage:
         joint_positions_rad=_floats(state.joint_positions_rad),
         time_s=float(state.time_s),
         fault=None if state.fault is None else str(state.fault),
+        fault_kind=None if state.fault is None else fault_kind_of(state.fault_kind).value,
     )
 
 
@@ -800,6 +808,7 @@ def robot_state_from_message(message: RobotStateMessage) -> RobotState:
         joint_positions_rad=tuple(message.joint_positions_rad),
         time_s=message.time_s,
         fault=message.fault,
+        fault_kind=None if message.fault is None else fault_kind_of(message.fault_kind).value,
     )
 
 

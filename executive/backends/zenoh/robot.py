@@ -34,7 +34,7 @@ from executive.backends.zenoh.protocol import (
     status_from_message,
 )
 from executive.backends.zenoh.transport import DriverClient, DriverError, DriverLostError
-from skills.robot import GoalState, GoalStatus, MotionGoal, PostureGoal, RobotState
+from skills.robot import FaultKind, GoalState, GoalStatus, MotionGoal, PostureGoal, RobotState
 
 log = logging.getLogger(__name__)
 
@@ -132,13 +132,13 @@ class ZenohRobot:
         """The arm's state; once the driver is lost, its last state with the loss as the fault."""
         lost = self._client.lost
         if lost is not None:
-            return replace(self._last_state, fault=lost)
+            return replace(self._last_state, fault=lost, fault_kind=FaultKind.OFFLINE.value)
         if self._cache_reads and self._state_generation == self._client.generation:
             return self._last_state
         try:
             result = self._client.call("state", StateRequest(protocol=1))
         except DriverLostError as error:
-            return replace(self._last_state, fault=str(error))
+            return replace(self._last_state, fault=str(error), fault_kind=FaultKind.OFFLINE.value)
         self._remember(robot_state_from_message(result.robot))
         return self._last_state
 
