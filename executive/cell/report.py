@@ -1,4 +1,4 @@
-"""The run report: the JSON contract of ``executive run`` that every later issue keeps.
+"""The run report: the JSON contract of ``executive run``; keys are only ever added.
 
 Keys (all always present): ``success`` (bool, from the success check only), ``seed``,
 ``cell`` (id), ``duration_s``; ``objects``: per object ``name``, ``kind``, ``role``,
@@ -12,9 +12,14 @@ predicted final tilt of the objects that must end inside the shelf), ``predicted
 (that prediction passes the success check's tilt and protrusion) and ``ensemble_size``
 (models whose costs chose the plan; all three null for heuristic parameters); ``operator_request`` (null, or why the run
 stopped for a person); ``interrupted`` (null, or the ``node``, ``step`` and ``tick`` a stop
-request preempted). ``--trials`` wraps reports as ``{"interrupted": ..., "trials": [...],
+request preempted); ``error`` (null, or why the run could not start: ``"scene: <message>"``
+where the seed's scene could not be built, :func:`scene_failure_report`); ``notes`` (free
+text for people, not part of the contract). Reports of a tree that ran also carry
+``tree_status`` (the root's final status; null where no tree ran). ``--trials`` wraps reports as ``{"interrupted": ..., "trials": [...],
 "success_rate": x, "finished": n}`` (:func:`trials_report`): a trial a stop request
-preempted stays in ``trials`` (its own ``interrupted`` says where) but is not counted.
+preempted stays in ``trials`` (its own ``interrupted`` says where) but is not counted; a seed
+whose scene could not be built is a finished, failed trial (its ``error`` says why, its
+steps are ``not_run``, its ``objects`` empty).
 
 Every file is written atomically (a temporary file in the same folder, then ``os.replace``)
 with mode 0644 less the umask: :func:`write_json_atomically`, :func:`write_bytes_atomically`
@@ -30,6 +35,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from executive.config.messages import one_line
 from executive.config.schema import CellConfig
 from executive.success_check import SuccessReport
 from executive.tree.run_log import temporary_beside
@@ -68,6 +74,7 @@ def build_report(
     operator_request: str | None = None,
     notes: list[str] | None = None,
     interrupted: dict[str, Any] | None = None,
+    error: str | None = None,
 ) -> dict[str, Any]:
     """Assembles one run's report.
 
@@ -82,6 +89,7 @@ def build_report(
         operator_request: Why the run stopped for a person, if it did.
         notes: Free-text remarks for people (not part of the contract).
         interrupted: What a stop request preempted, if one did.
+        error: Why the run could not start (``"scene: ..."``); None for a run that started.
     """
     return {
         "report_version": REPORT_VERSION,
@@ -105,8 +113,33 @@ def build_report(
         "steps": steps,
         "operator_request": operator_request,
         "interrupted": interrupted,
+        "error": error,
         "notes": notes or [],
     }
+
+
+def scene_failure_report(config: CellConfig, seed: int, message: str, *, duration_s: float) -> dict[str, Any]:
+    """The report of a seed whose scene could not be built: failed, every configured step
+    ``not_run``, no objects, ``error`` ``"scene: <message>"`` and ``tree_status`` null.
+
+    Args:
+        config: The cell.
+        seed: The seed whose scene could not be set up.
+        message: Why (the backend's ``SceneError`` or ``SimulationError`` text).
+        duration_s: Wall time spent trying.
+    """
+    report = build_report(
+        config=config,
+        seed=seed,
+        duration_s=duration_s,
+        verdict=SuccessReport(success=False, objects=()),
+        kinds={},
+        roles={},
+        steps=[not_run_step(step.skill) for step in config.skills],
+        error=f"scene: {one_line(message)}",
+    )
+    report["tree_status"] = None
+    return report
 
 
 def trials_report(reports: list[dict[str, Any]], seeds: list[int] | None = None) -> dict[str, Any]:

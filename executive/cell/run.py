@@ -4,7 +4,11 @@
 scripts all run a chain of skills here. The cell is opened once
 (:func:`executive.cell.open.open_cell`); per seed: reset the scene, bind the services (robot,
 the configured scene source, the planner for planned runs), compile the tree,
-``setup(services=...)``, then tick until the root ends. Planning ticks sleep briefly (the planner works in its thread); execution ticks
+``setup(services=...)``, then tick until the root ends. A seed whose scene cannot be built
+(the backend's ``SceneError``, or its ``SimulationError`` while setting the scene up) raises,
+or, with ``RunOptions.report_scene_failures`` (``executive run --trials``), becomes one
+failed report (:func:`executive.cell.report.scene_failure_report`) and the next seed runs.
+Planning ticks sleep briefly (the planner works in its thread); execution ticks
 advance the simulator one control step each. A stop request (Ctrl-C or SIGTERM, or any
 caller setting ``stop_event``) halts the tree between ticks: the running leaf is preempted
 (an execution cancels its robot goal, a plan is abandoned and stops at its next batch), the
@@ -27,10 +31,10 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
-from executive.backends.session import CellSession
+from executive.backends.session import CellSession, SceneError, SimulationError
 from executive.cell.open import check_supported, open_cell
 from executive.cell.planning import fill_goal_errors, load_planner_parts, start_pool
-from executive.cell.report import build_report, not_run_step
+from executive.cell.report import build_report, not_run_step, scene_failure_report
 from executive.cell.services import CellServices
 from executive.config.loading import LoadedCell
 from executive.success_check import check_success
@@ -64,7 +68,11 @@ class RunOptions:
             bound and the tree runs.
         on_end: Called with the session and the report after each run, before the next reset.
         on_line: Called with each line of tick output.
-        on_report: Called with each run's report.
+        on_report: Called with each run's report (a scene failure's too).
+        report_scene_failures: A seed whose scene cannot be built (``SceneError``, or
+            ``SimulationError`` while the scene is set up) becomes one failed report with
+            ``error: "scene: ..."`` (``on_start`` and ``on_end`` are not called for it) and
+            the next seed runs; False: the error propagates and the finished reports are lost.
     """
 
     heuristic: bool = False
@@ -79,6 +87,7 @@ class RunOptions:
     on_end: Callable[[CellSession, dict[str, Any]], None] = lambda session, report: None
     on_line: Callable[[str], None] = lambda line: None
     on_report: Callable[[dict[str, Any]], None] = lambda report: None
+    report_scene_failures: bool = False
 
 
 def compiled_mode(options: RunOptions) -> Mode:
@@ -124,10 +133,14 @@ def run_tree_trials(
         options: See :class:`RunOptions`.
 
     Returns:
-        One run report per seed that ran (an interrupted run is the last).
+        One run report per seed that ran (an interrupted run is the last); with
+        ``options.report_scene_failures``, a seed whose scene could not be built has its
+        failed report in its place.
 
     Raises:
         executive.cell.open.UnsupportedCellError: The cell needs what this build lacks.
+        executive.backends.session.SceneError, executive.backends.session.SimulationError:
+            A seed's scene could not be built (only without ``options.report_scene_failures``).
     """
     options = options or RunOptions()
     check_supported(cell)
@@ -142,10 +155,28 @@ def run_tree_trials(
         for seed in seeds:
             if options.stop_event.is_set():
                 break
-            if session is None:
-                session = open_cell(cell, seed, render=options.video_path is not None)
-            else:
-                session.reset(seed)
+            started = time.perf_counter()
+            try:
+                if session is None:
+                    session = open_cell(cell, seed, render=options.video_path is not None)
+                    if video is not None:  # a session opened again after a failed scene
+                        video = (video[0], _video_camera(cell, session))
+                else:
+                    session.reset(seed)
+            except (SceneError, SimulationError) as error:
+                if not options.report_scene_failures:
+                    raise
+                if isinstance(error, SimulationError) and session is not None:
+                    # NB: the simulator now holds the scene that failed; the next seed opens a
+                    # fresh one rather than trusting a reset from it.
+                    session.close()
+                    session = None
+                report = scene_failure_report(
+                    cell.config, seed, str(error), duration_s=time.perf_counter() - started
+                )
+                options.on_report(report)
+                reports.append(report)
+                continue
             if options.video_path is not None and video is None:
                 video = _open_video(cell, options.video_path, session)
             report = run_on_session(
@@ -228,7 +259,7 @@ def _open_video(cell: LoadedCell, path: Path, session: CellSession):
     (:func:`_close_video` renames it)."""
     from executive.tree.video import CameraVideo
 
-    camera = next((c for c in cell.config.cameras if c.name == VIDEO_CAMERA), cell.config.cameras[0])
+    camera = _video_camera_config(cell)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = temporary_beside(path, suffix=f".tmp{path.suffix or '.mp4'}")
     os.close(handle)
@@ -237,7 +268,16 @@ def _open_video(cell: LoadedCell, path: Path, session: CellSession):
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
-    return writer, session.cameras[camera.name]
+    return writer, _video_camera(cell, session)
+
+
+def _video_camera_config(cell: LoadedCell):
+    return next((c for c in cell.config.cameras if c.name == VIDEO_CAMERA), cell.config.cameras[0])
+
+
+def _video_camera(cell: LoadedCell, session: CellSession):
+    """The session's camera ``--video`` records."""
+    return session.cameras[_video_camera_config(cell).name]
 
 
 def _close_video(video, path: Path) -> None:
