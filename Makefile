@@ -1,9 +1,10 @@
 # The README's commands. `make run` and `make test` each set everything up first.
 #
-#   make setup   create .venv/ (or reuse it) and install the project into it
+#   make setup   system packages when missing (headless GL, Graphviz), then create .venv/ (or
+#                reuse it) and install the project into it
 #   make run     setup, then run the main job: executive run cell_configs/shelf_035.yaml
 #   make test    setup, then the default test suite (unit + sim; `slow` tests excluded)
-#   make lint    ruff and the import contracts (pyproject.toml: tool.importlinter)
+#   make lint    ruff check, ruff format --check and the import contracts (pyproject.toml: tool.importlinter)
 
 PYTHON ?= python3
 VENV := .venv
@@ -13,8 +14,9 @@ export MUJOCO_GL ?= egl
 
 .PHONY: setup run test lint system-deps clean-venv
 
-# Headless GL for MuJoCo (EGL through Mesa). Installed when missing and we are root with
-# apt; otherwise the README names the packages.
+# Headless GL for MuJoCo (EGL through Mesa), and Graphviz's `dot` for `executive tree
+# --format png`. Installed when missing and we are root with apt; otherwise one line names
+# the packages (headless GL is required; Graphviz only for PNG trees, so setup goes on).
 system-deps:
 	@if ! ldconfig -p | grep -q 'libEGL.so.1' || ! ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
@@ -22,6 +24,16 @@ system-deps:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1-mesa-dri; \
 	  else \
 	    echo "missing headless GL: install libegl1 libgl1-mesa-dri (or libosmesa6 and set MUJOCO_GL=osmesa)"; exit 1; \
+	  fi; \
+	fi
+	@if ! command -v dot >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing graphviz for executive tree --format png"; \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz || \
+	      { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz; } || \
+	      echo "could not install graphviz: executive tree --format png needs it (the other formats work without it)"; \
+	  else \
+	    echo "no Graphviz 'dot': install graphviz for executive tree --format png (the other formats work without it)"; \
 	  fi; \
 	fi
 
@@ -46,8 +58,11 @@ run: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
+LINTED := executive skills models perception tests benchmarks
+
 lint: setup
-	$(BIN)/ruff check executive skills models perception tests benchmarks
+	$(BIN)/ruff check $(LINTED)
+	$(BIN)/ruff format --check $(LINTED)
 	$(BIN)/lint-imports
 
 clean-venv:

@@ -146,36 +146,42 @@ def _revision(checkout: Path) -> str:
     return commit + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
 
 
-def ratio_figure(rows: list[tuple[str, float, float, float]], path: Path, title: str) -> None:
-    """A PNG: per (label, median, first quartile, third quartile) row, the median ratio B / A
-    as a dot on its interquartile range, against the line at 1 (drawn with Pillow, as the
-    planning benchmark's figure)."""
-    from PIL import Image, ImageDraw
+def ratio_figure(rows: list[tuple[str, float, float, float]], path: Path, title: str):
+    """A PNG (matplotlib, Agg): per (label, median, first quartile, third quartile) row, the
+    median ratio B / A as a dot on its interquartile range, against the line at 1 (left of
+    it B is faster). Returns the matplotlib ``Figure``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    low, high = 0.5, 1.3
-    left_px, right_px, top_px, row_px, width_px = 260, 30, 40, 22, 760
-    height_px = top_px + row_px * len(rows) + 40
-    image = Image.new("RGB", (width_px, height_px), "white")
-    draw = ImageDraw.Draw(image)
-    draw.text((10, 8), title, fill="black")
-
-    def x_of(ratio: float) -> float:
-        ratio = min(max(ratio, low), high)
-        return left_px + (ratio - low) / (high - low) * (width_px - left_px - right_px)
-
-    for tick in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3):
-        x = x_of(tick)
-        colour = (220, 40, 40) if tick == 1.0 else (225, 225, 225)
-        draw.line([x, top_px - 6, x, height_px - 34], fill=colour, width=2 if tick == 1.0 else 1)
-        draw.text((x - 8, height_px - 30), f"{tick:.1f}", fill="black")
-    draw.text((left_px, height_px - 16), "time B / A (left of the red line: B faster)", fill="black")
-    for index, (label, median, first, third) in enumerate(rows):
-        y = top_px + index * row_px + row_px / 2
-        draw.text((10, y - 6), label, fill="black")
-        draw.line([x_of(first), y, x_of(third), y], fill=(80, 130, 210), width=3)
-        draw.ellipse([x_of(median) - 4, y - 4, x_of(median) + 4, y + 4], fill=(20, 60, 150))
-        draw.text((x_of(max(third, median)) + 8, y - 6), f"{median:.2f}", fill="black")
-    image.save(path)
+    figure = Figure(figsize=(8.0, 1.6 + 0.3 * len(rows)), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    positions = list(range(len(rows)))[::-1]  # the first row on top
+    medians = [median for _, median, _, _ in rows]
+    below = [median - first for _, median, first, _ in rows]
+    above = [third - median for _, median, _, third in rows]
+    axes.errorbar(
+        medians,
+        positions,
+        xerr=[below, above],
+        fmt="o",
+        color="tab:blue",
+        ecolor="tab:blue",
+        elinewidth=3,
+        label="median ratio, interquartile range",
+    )
+    for position, median in zip(positions, medians):
+        axes.annotate(
+            f"{median:.2f}", (median, position), xytext=(6, 4), textcoords="offset points", fontsize=8
+        )
+    axes.axvline(1.0, color="tab:red", linewidth=1.5, label="equal time (B / A = 1)")
+    axes.set_yticks(positions, [label for label, _, _, _ in rows])
+    axes.set_xlabel("time B / A (below 1: B faster)")
+    axes.set_title(title, fontsize=10)
+    axes.grid(axis="x", color="0.9")
+    axes.legend(loc="lower right", fontsize=8)
+    figure.savefig(path, dpi=110)
+    return figure
 
 
 def main() -> int:

@@ -3,7 +3,7 @@
 All figures come from one run on one machine, so their ratios are meaningful even when the
 machine is shared and noisy:
 
-- ``baseline``: the pre-speed-work path, one candidate at a time through
+- ``baseline``: the plain path, one candidate at a time through
   :func:`models.dynamics.evaluation.rollout`-style per-candidate Python collation, padded, float32.
 - ``batched``: :func:`models.planning.batched_rollout.rollout_candidates` (tensor-only, no padding,
   blocked edges, split first layer, one shared static node), float32, then bfloat16 (weights
@@ -14,7 +14,7 @@ machine is shared and noisy:
   ``torch.compile``d (``--compile``; the one-time compile is timed apart).
 - seconds per plan of 1,000 candidates (``--candidates``) for each optimiser, the best and the
   median of ``--plan-repeats`` plans (seeds 0, 1, ...: fresh candidates each): eager on the ``reference`` path (every edge of the last
-  round, no fused kernels: the fifth session's starting point), eager on today's path (the
+  round, no fused kernels), eager on today's path (the
   fused no-gradient message passing of :mod:`models.dynamics.message_passing`, the last round's
   object-to-gripper edges skipped), today's path on a rollout pool of ``--workers`` processes
   (:mod:`models.planning.rollout_pool`, one core each; 0 skips it), and (with ``--compile``) compiled, after one untimed
@@ -24,11 +24,11 @@ machine is shared and noisy:
   them), the line search's points the path's own; on the pool path they run in the
   workers, its starts split between them. NB: every path's plans keep a shared prefix's outcome
   across their batches (:func:`models.planning.batched_rollout.rollout_candidates`' ``prefix_cache``;
-  transport only); the fifth session's reference plans rolled it again for every batch.
+  transport only).
 - ``--prior heuristic``: every plan searches around the cell's heuristic prior, as the cells'
   planner does (half the samples near it, where transport's item sits among the shelf
-  objects: more contact, more edges, slower plans); ``none`` (the default, as in the
-  sessions before) samples the bounds only.
+  objects: more contact, more edges, slower plans); ``none`` (the default) samples the
+  bounds only.
 - ``--kinds``: several checkpoint kinds in the same run (e.g. ``ours,ours_full``: the shipped
   reduced model against the full one).
 - the simulator's cost per candidate: executing one candidate's skill in the simulated cell
@@ -151,44 +151,40 @@ def plan_seconds(model, problem, candidates: int, repeats: int, pool=None, prior
     return row
 
 
-def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: float = 2.0) -> None:
-    """A PNG bar chart: median seconds per plan, one group per skill and optimiser, one bar
-    per code path, with the ``target_s`` line (drawn with Pillow, as :mod:`models.dynamics.figures`)."""
-    from PIL import Image, ImageDraw
+def plan_time_figure(rows: list[dict], paths: list[str], path: Path, target_s: float = 2.0):
+    """A PNG bar chart (matplotlib, Agg): median seconds per plan, one group per skill and
+    optimiser, one bar per code path, with the ``target_s`` line. Returns the ``Figure``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    colours = {
-        "reference": (170, 170, 170),
-        "eager": (80, 130, 210),
-        "pool": (40, 160, 90),
-        "compiled": (200, 120, 40),
-    }
-    groups = [
-        (row, optimiser) for row in rows for optimiser in ("random_shooting", "cem", "gradient_descent")
-    ]
+    colours = {"reference": "0.65", "eager": "tab:blue", "pool": "tab:green", "compiled": "tab:orange"}
     short = {"random_shooting": "RS", "cem": "CEM", "gradient_descent": "GD"}
-    bar_px, gap_px, left_px, top_px, width_px = 14, 12, 190, 30, 720
-    height_px = top_px + len(groups) * (len(paths) * bar_px + gap_px) + 40
-    longest = max(row[f"{p}_{o}_s_per_plan_median"] for row, o in groups for p in paths)
-    scale = (width_px - left_px - 140) / max(longest, target_s * 1.1)  # room for the labels
-    image = Image.new("RGB", (width_px, height_px), "white")
-    draw = ImageDraw.Draw(image)
-    draw.text((10, 8), "median seconds per plan of 1,000 candidates (one run, fresh seeds)", fill="black")
-    target_x = left_px + target_s * scale
-    draw.line([target_x, top_px - 4, target_x, height_px - 30], fill=(220, 40, 40), width=2)
-    draw.text((target_x + 4, height_px - 26), f"{target_s:g} s target", fill=(220, 40, 40))
-    y = top_px
-    for row, optimiser in groups:
-        label = f"{row['kind']} {row['skill']}, {short[optimiser]}"
-        draw.text((10, y + bar_px * len(paths) / 2 - 6), label, fill="black")
-        for name in paths:
-            seconds = row[f"{name}_{optimiser}_s_per_plan_median"]
-            draw.rectangle(
-                [left_px, y, left_px + seconds * scale, y + bar_px - 2], fill=colours.get(name, "black")
-            )
-            draw.text((left_px + seconds * scale + 4, y), f"{seconds:.2f} s {name}", fill="black")
-            y += bar_px
-        y += gap_px
-    image.save(path)
+    groups = [(row, optimiser) for row in rows for optimiser in short]
+    bar_height = 0.8 / len(paths)
+    figure = Figure(figsize=(8.0, 1.4 + 0.22 * len(groups) * len(paths)), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    for offset, name in enumerate(paths):
+        # Groups top to bottom, the paths in order within each group.
+        centres = [
+            len(groups) - 1 - index + 0.4 - (offset + 0.5) * bar_height for index in range(len(groups))
+        ]
+        seconds = [row[f"{name}_{optimiser}_s_per_plan_median"] for row, optimiser in groups]
+        bars = axes.barh(
+            centres, seconds, height=bar_height * 0.9, color=colours.get(name, "black"), label=name
+        )
+        axes.bar_label(bars, labels=[f"{value:.2f}" for value in seconds], padding=3, fontsize=7)
+    axes.axvline(target_s, color="tab:red", linewidth=1.5, label=f"{target_s:g} s target")
+    axes.set_yticks(
+        range(len(groups))[::-1],
+        [f"{row['kind']} {row['skill']}, {short[optimiser]}" for row, optimiser in groups],
+    )
+    axes.set_xlabel("median seconds per plan (s)")
+    axes.set_title("seconds per plan of 1,000 candidates (one run, fresh seeds)", fontsize=10)
+    axes.margins(x=0.12)
+    axes.legend(loc="lower right", fontsize=8)
+    figure.savefig(path, dpi=110)
+    return figure
 
 
 def reference_path(model: torch.nn.Module) -> torch.nn.Module:

@@ -6,7 +6,7 @@ again, so an interrupted run resumes. Every finished trial is printed as it come
 end the shards' rows are merged into one markdown table (also ``table3.md`` and
 ``table3.json`` in ``--out``).
 
-Layout (the planner issue's "Figures"): shelf_035 and shelf_018 with 20 seeds, setup_a..f
+Layout (the paper's Table 3 on this project's cells): shelf_035 and shelf_018 with 20 seeds, setup_a..f
 with 10, for ours with 3 skills, ours with 2 skills (push, transport), RoboCraft and the
 heuristic; the oracle on 5 seeds of shelf_035. Shards run cell by cell in that order.
 
@@ -75,7 +75,7 @@ def run_shard(shard: dict, out_dir: Path, executable: str) -> dict:
     """Runs one shard (unless its JSON exists); returns its rows, each tagged with the skill set."""
     json_path = out_dir / f"{shard['name']}.json"
     if not json_path.exists():
-        command = [executable, "bench", "control", *shard["arguments"], "--json", str(json_path)]
+        command = [executable, "bench", "control", *shard["arguments"], "--report", str(json_path)]
         environment = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         started = time.perf_counter()
         with open(out_dir / f"{shard['name']}.log", "w") as log:

@@ -21,7 +21,7 @@ the start scene, sizes and parameters are unchanged. Per episode the floor is ha
 mean pairwise MSE between the replicates' last frames (mm^2, Table 1's definition: mean
 over particles and coordinates). Printed: the floor's mean with a bootstrap 95 % interval
 over episodes, against the shipped models' Table 1 MSE on the same episodes, and what
-the issue's bar ("ours at most a third of object-level's MSE") would need.
+the bar "ours at most a third of object-level's MSE" would need.
 
 Usage::
 
@@ -98,46 +98,42 @@ def model_errors(skill: str, episodes: list, checkpoint_dir: Path) -> dict[str, 
     return errors
 
 
-def floor_figure(rows: list[dict], errors: dict, path: Path) -> None:
-    """Per episode (sorted by floor): the floor as a grey bar, each model's MSE as a dot (log scale)."""
-    from PIL import Image, ImageDraw
+def floor_figure(rows: list[dict], errors: dict, path: Path):
+    """A PNG (matplotlib, Agg): per test episode, sorted by its floor, the floor as a grey
+    bar and each model's MSE as a ring, on a log scale. Returns the matplotlib ``Figure``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    colours = {
-        "ours": (220, 60, 50),
-        "ours_full": (230, 150, 40),
-        "robocraft": (60, 170, 70),
-        "object": (50, 120, 220),
-    }
+    colours = {"ours": "tab:red", "ours_full": "tab:orange", "robocraft": "tab:green", "object": "tab:blue"}
     rows = sorted(rows, key=lambda row: row["floor_mm2"])
-    values = [row["floor_mm2"] for row in rows] + [e for kind in errors.values() for e in kind.values()]
-    low, high = np.log10(max(min(v for v in values if v > 0), 1e-3)), np.log10(max(values))
-    width_px, height_px, left_px, top_px, bottom_px = 60 + 14 * len(rows), 360, 50, 30, 30
-    image = Image.new("RGB", (width_px + 120, height_px), "white")
-    draw = ImageDraw.Draw(image)
-    plot_px = height_px - top_px - bottom_px
-
-    def y_of(value: float) -> float:
-        return top_px + plot_px * (1 - (np.log10(max(value, 10**low)) - low) / max(high - low, 1e-9))
-
-    for decade in range(int(np.floor(low)), int(np.ceil(high)) + 1):
-        if low <= decade <= high:
-            y = y_of(10.0**decade)
-            draw.line([(left_px, y), (width_px, y)], fill=(225, 225, 225))
-            draw.text((4, y - 6), f"1e{decade}", fill="black")
-    for i, row in enumerate(rows):
-        x = left_px + 7 + 14 * i
-        draw.rectangle([x - 4, y_of(row["floor_mm2"]), x + 4, top_px + plot_px], fill=(190, 190, 190))
-        for kind, per_episode in errors.items():
-            if row["index"] in per_episode:
-                y = y_of(per_episode[row["index"]])
-                draw.ellipse([x - 3, y - 3, x + 3, y + 3], outline=colours[kind], width=2)
-    draw.text(
-        (left_px, 8), "per test episode: floor (grey bar) and each model's MSE (mm^2, log)", fill="black"
+    positions = np.arange(len(rows))
+    figure = Figure(figsize=(max(6.0, 1.5 + 0.14 * len(rows)), 4.0), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    axes.bar(
+        positions, [row["floor_mm2"] for row in rows], width=0.7, color="0.75", label="floor (mass variance)"
     )
-    for k, kind in enumerate(errors):
-        draw.text((width_px + 10, top_px + 16 * k), kind, fill=colours[kind])
-    draw.text((width_px + 10, top_px + 16 * len(errors)), "floor", fill=(140, 140, 140))
-    image.save(path)
+    for kind, per_episode in errors.items():
+        shown = [
+            (x, per_episode[row["index"]]) for x, row in zip(positions, rows) if row["index"] in per_episode
+        ]
+        axes.scatter(
+            [x for x, _ in shown],
+            [value for _, value in shown],
+            s=22,
+            facecolors="none",
+            edgecolors=colours.get(kind, "black"),
+            linewidths=1.5,
+            label=f"{kind} MSE",
+        )
+    axes.set_yscale("log")
+    axes.set_xticks(positions, [str(row["index"]) for row in rows], fontsize=6, rotation=90)
+    axes.set_xlabel("test episode (sorted by its floor)")
+    axes.set_ylabel("MSE of the last frame (mm$^2$, log scale)")
+    axes.set_title("per test episode: the mass floor and each model's MSE", fontsize=10)
+    axes.legend(loc="best", fontsize=8)
+    figure.savefig(path, dpi=110)
+    return figure
 
 
 def main() -> int:

@@ -30,7 +30,7 @@ The protocol, on shelf_035 (``cell_configs/shelf_035.yaml``), seeds 0-11:
   objects, the item included; averaged over members; infinite for an ``error``); the
   successes; whether the heuristic succeeded. Summaries for seeds 0-5 and 6-11 separately:
   the picks that succeed, the seeds (of those with a success) whose real cost ranks a success
-  first, the AUCs and the seeds without one. The figure (PNG, Pillow) plots per candidate the
+  first, the AUCs and the seeds without one. The figure (PNG, matplotlib) plots per candidate the
   predicted final tilt of the worst shelf object (the members' mean per object) against the
   real one, coloured by real success, one panel per checkpoint set; ``--json`` writes the
   tables, the summaries and each candidate's costs and tilts.
@@ -838,42 +838,25 @@ def _print_result(result: dict, cost: str, spread_weight: float) -> None:
         )
 
 
-def tilt_figure(results: list[dict], max_tilt_deg: float, path: str) -> None:
-    """Per checkpoint set, one panel: each candidate's predicted against real final tilt of its
-    worst shelf object (deg), coloured by real success, the success threshold on both axes."""
-    from PIL import Image, ImageDraw
+def tilt_figure(results: list[dict], max_tilt_deg: float, path: str):
+    """Per checkpoint set, one panel (matplotlib, Agg): each candidate's predicted against
+    real final tilt of its worst shelf object (deg), coloured by real success, with the
+    success threshold on both axes and the line where prediction equals outcome. Returns
+    the matplotlib ``Figure``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    panel_px, margin_px, top_px = 380, 56, 44
-    success_colour, failure_colour, threshold_colour = (40, 150, 60), (210, 60, 50), (120, 120, 120)
     values = [max_tilt_deg]
     for result in results:
         for candidates in result["candidates"].values():
             values += [v for v in candidates["real_worst_shelf_tilt_deg"] if v is not None]
             values += [v for v in candidates["predicted_worst_shelf_tilt_deg"] if np.isfinite(v)]
     high = 10.0 * math.ceil(max(values) / 10.0)
-    width_px = len(results) * (panel_px + margin_px) + margin_px
-    image = Image.new("RGB", (width_px, panel_px + top_px + margin_px + 40), "white")
-    draw = ImageDraw.Draw(image)
-
-    for k, result in enumerate(results):
-        left, bottom = margin_px + k * (panel_px + margin_px), top_px + panel_px
-
-        def at(x_deg: float, y_deg: float, left=left, bottom=bottom) -> tuple[float, float]:
-            return left + panel_px * min(x_deg, high) / high, bottom - panel_px * min(y_deg, high) / high
-
-        draw.rectangle([left, top_px, left + panel_px, bottom], outline="black")
-        for tick in np.arange(0.0, high + 1e-9, 10.0 if high <= 60 else 20.0):
-            x, _ = at(tick, 0)
-            _, y = at(0, tick)
-            draw.line([(x, bottom), (x, bottom + 4)], fill="black")
-            draw.text((x - 6, bottom + 6), f"{tick:.0f}", fill="black")
-            draw.line([(left - 4, y), (left, y)], fill="black")
-            draw.text((left - 22, y - 6), f"{tick:.0f}", fill="black")
-        draw.line([at(0, 0), at(high, high)], fill=(215, 215, 215))  # predicted = real
-        x, _ = at(max_tilt_deg, 0)
-        _, y = at(0, max_tilt_deg)
-        draw.line([(x, top_px), (x, bottom)], fill=threshold_colour)
-        draw.line([(left, y), (left + panel_px, y)], fill=threshold_colour)
+    figure = Figure(figsize=(3.8 * len(results), 4.4), layout="constrained")
+    FigureCanvasAgg(figure)
+    panels = figure.subplots(1, len(results), squeeze=False, sharex=True, sharey=True)[0]
+    for axes, result in zip(panels, results):
+        points = {True: ([], []), False: ([], [])}
         for candidates in result["candidates"].values():
             for real, predicted, succeeded in zip(
                 candidates["real_worst_shelf_tilt_deg"],
@@ -882,26 +865,26 @@ def tilt_figure(results: list[dict], max_tilt_deg: float, path: str) -> None:
             ):
                 if real is None or not np.isfinite(predicted):
                     continue
-                cx, cy = at(real, predicted)
-                draw.ellipse(
-                    [cx - 2, cy - 2, cx + 2, cy + 2], outline=success_colour if succeeded else failure_colour
-                )
-        names = " + ".join(Path(p).stem for p in result["checkpoints"])
-        draw.text((left, 8), names[:60], fill="black")
-        draw.text((left, 24), "y: predicted worst shelf-object tilt (deg)", fill="black")
-        draw.text((left + 60, bottom + 22), "x: real worst shelf-object tilt (deg)", fill="black")
-    legend_y = panel_px + top_px + margin_px
-    draw.ellipse([margin_px, legend_y + 2, margin_px + 6, legend_y + 8], outline=success_colour)
-    draw.text((margin_px + 12, legend_y), "real success", fill=success_colour)
-    draw.ellipse([margin_px + 110, legend_y + 2, margin_px + 116, legend_y + 8], outline=failure_colour)
-    draw.text((margin_px + 122, legend_y), "real failure", fill=failure_colour)
-    draw.text(
-        (margin_px, legend_y + 16),
-        f"grey lines: success threshold {max_tilt_deg:g} deg; light grey: predicted = real",
-        fill=threshold_colour,
-    )
+                points[bool(succeeded)][0].append(min(real, high))
+                points[bool(succeeded)][1].append(min(predicted, high))
+        axes.plot([0, high], [0, high], color="0.85", linewidth=1, label="predicted = real")
+        axes.axvline(max_tilt_deg, color="0.5", linewidth=1, label=f"success threshold {max_tilt_deg:g} deg")
+        axes.axhline(max_tilt_deg, color="0.5", linewidth=1)
+        for succeeded, colour, label in (
+            (False, "tab:red", "real failure"),
+            (True, "tab:green", "real success"),
+        ):
+            axes.scatter(*points[succeeded], s=10, facecolors="none", edgecolors=colour, label=label)
+        axes.set_xlim(0, high)
+        axes.set_ylim(0, high)
+        axes.set_aspect("equal")
+        axes.set_title(" + ".join(Path(p).stem for p in result["checkpoints"])[:60], fontsize=9)
+        axes.set_xlabel("real worst shelf-object tilt (deg)")
+    panels[0].set_ylabel("predicted worst shelf-object tilt (deg)")
+    panels[0].legend(loc="upper left", fontsize=7)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    image.save(path)
+    figure.savefig(path, dpi=110)
+    return figure
 
 
 # -- command line -----------------------------------------------------------------------------

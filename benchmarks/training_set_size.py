@@ -71,57 +71,40 @@ def shipped_overrides(path: Path) -> dict:
     return config
 
 
-def size_figure(results: dict, floor_mm2: float | None, path: Path) -> None:
-    """MSE (log) against training episodes (log), one line per model kind (Pillow)."""
-    from PIL import Image, ImageDraw
+def size_figure(results: dict, floor_mm2: float | None, path: Path):
+    """A PNG (matplotlib, Agg): test MSE against training episodes, both on log scales, one
+    line per model kind, with the mass floor where given. Returns the matplotlib ``Figure``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import NullLocator
 
-    colours = {
-        "ours": (220, 60, 50),
-        "object": (50, 120, 220),
-        "robocraft": (60, 170, 70),
-        "ours_full": (230, 150, 40),
-    }
+    colours = {"ours": "tab:red", "object": "tab:blue", "robocraft": "tab:green", "ours_full": "tab:orange"}
     sizes = sorted({n for per_size in results.values() for n in per_size})
-    values = [v for per_size in results.values() for v in per_size.values()] + (
-        [floor_mm2] if floor_mm2 else []
-    )
-    low, high = np.log10(min(values)) - 0.1, np.log10(max(values)) + 0.1
-    width_px, height_px, left_px, right_px, top_px, bottom_px = 520, 340, 60, 110, 30, 40
-    image = Image.new("RGB", (width_px, height_px), "white")
-    draw = ImageDraw.Draw(image)
-    plot_w, plot_h = width_px - left_px - right_px, height_px - top_px - bottom_px
-
-    def x_of(n: float) -> float:
-        span = np.log10(sizes[-1]) - np.log10(sizes[0]) or 1.0
-        return left_px + plot_w * (np.log10(n) - np.log10(sizes[0])) / span
-
-    def y_of(v: float) -> float:
-        return top_px + plot_h * (1 - (np.log10(v) - low) / (high - low))
-
-    draw.rectangle([left_px, top_px, left_px + plot_w, top_px + plot_h], outline=(200, 200, 200))
-    for decade in range(int(np.floor(low)), int(np.ceil(high)) + 1):
-        for mantissa in (1, 2, 5):
-            value = mantissa * 10.0**decade
-            if 10**low <= value <= 10**high:
-                y = y_of(value)
-                draw.line([(left_px, y), (left_px + plot_w, y)], fill=(235, 235, 235))
-                draw.text((6, y - 6), f"{value:g}", fill="black")
-    for n in sizes:
-        draw.text((x_of(n) - 8, top_px + plot_h + 6), str(n), fill="black")
-    draw.text((left_px + plot_w / 2 - 60, height_px - 18), "training episodes", fill="black")
-    draw.text((left_px, 8), "test MSE (mm^2, log) against training episodes", fill="black")
+    figure = Figure(figsize=(6.0, 4.0), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    for kind, per_size in results.items():
+        episodes = sorted(per_size)
+        axes.plot(
+            episodes,
+            [per_size[n] for n in episodes],
+            marker="o",
+            color=colours.get(kind, "black"),
+            label=kind,
+        )
     if floor_mm2:
-        y = y_of(floor_mm2)
-        draw.line([(left_px, y), (left_px + plot_w, y)], fill=(140, 140, 140), width=2)
-        draw.text((left_px + plot_w + 8, y - 6), "mass floor", fill=(120, 120, 120))
-    for k, (kind, per_size) in enumerate(results.items()):
-        points = [(x_of(n), y_of(per_size[n])) for n in sorted(per_size)]
-        colour = colours.get(kind, (0, 0, 0))
-        draw.line(points, fill=colour, width=2)
-        for x, y in points:
-            draw.ellipse([x - 3, y - 3, x + 3, y + 3], fill=colour)
-        draw.text((left_px + plot_w + 8, top_px + 16 * k), kind, fill=colour)
-    image.save(path)
+        axes.axhline(floor_mm2, color="0.5", linewidth=2, label="mass floor")
+    axes.set_xscale("log")
+    axes.set_yscale("log")
+    axes.set_xticks(sizes, [str(n) for n in sizes])
+    axes.xaxis.set_minor_locator(NullLocator())  # only the sizes trained, labelled as numbers
+    axes.set_xlabel("training episodes (log scale)")
+    axes.set_ylabel("test MSE (mm$^2$, log scale)")
+    axes.set_title("test MSE against training-set size", fontsize=10)
+    axes.grid(which="both", color="0.92")
+    axes.legend(fontsize=8)
+    figure.savefig(path, dpi=110)
+    return figure
 
 
 def main() -> int:

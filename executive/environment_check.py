@@ -2,13 +2,70 @@
 
 Run as ``python -m executive.environment_check``. Checks: exactly one OpenCV distribution
 and SIFT available; mujoco 3.3.x; robosuite 1.5.2 importable; torch's build; headless GL.
+
+:func:`installation_problem` is the quick part of it that the ``executive`` command runs
+before every verb: ``pip install .`` alone installs the declared dependencies but not
+robosuite, which ``make setup`` installs with ``--no-deps`` (its declared ``opencv-python``
+would clash with the ``opencv-python-headless`` the project uses), after the CPU build of
+torch.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata as metadata
 import os
 import sys
+from pathlib import Path
+
+ROBOSUITE_VERSION = "1.5.2"
+# OpenCV distributions that ship a ``cv2`` package of their own beside the headless one.
+OTHER_OPENCV_DISTRIBUTIONS = ("opencv-python", "opencv-contrib-python", "opencv-contrib-python-headless")
+# The shipped dynamics checkpoints, beside the packages in a checkout (executive.config.loading's
+# CHECKPOINT_DIR; an installed copy of the packages alone has none).
+CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "models" / "checkpoints"
+
+
+def _installed(distribution: str) -> str | None:
+    try:
+        return metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+@functools.cache
+def installation_problem() -> str | None:
+    """What an installation lacks that ``make setup`` provides, in one line that says to run
+    it, or None. Quick (package metadata only; no import of cv2, mujoco or torch).
+
+    Found: robosuite missing or not 1.5.2 (``pip install .`` alone does not install it); a
+    second OpenCV distribution beside ``opencv-python-headless`` (what installing robosuite
+    with its own dependencies brings); and packages installed without the checkout's shipped
+    checkpoints (``pip install .`` copies the code only; ``make setup`` installs the checkout
+    in place, ``pip install -e``).
+    """
+    why = (
+        f"run `make setup`: it installs robosuite {ROBOSUITE_VERSION} with --no-deps (its declared "
+        "opencv-python would clash with opencv-python-headless) after the pinned CPU build of torch"
+    )
+    robosuite = _installed("robosuite")
+    if robosuite is None:
+        return f"robosuite is not installed (`pip install .` alone does not install it); {why}"
+    if robosuite != ROBOSUITE_VERSION:
+        return f"robosuite {robosuite} is installed; the project needs {ROBOSUITE_VERSION}; {why}"
+    clashing = [name for name in OTHER_OPENCV_DISTRIBUTIONS if _installed(name) is not None]
+    if clashing:
+        return (
+            f"{', '.join(clashing)} installed beside opencv-python-headless (their cv2 packages "
+            f"overwrite each other's files): uninstall every opencv distribution, then {why}"
+        )
+    if not any(CHECKPOINT_DIR.glob("*.pt")):
+        return (
+            f"no shipped checkpoints in {CHECKPOINT_DIR} (`pip install .` copies the packages, not the "
+            "checkout's models/checkpoints): run `make setup` in the checkout, which installs it in place "
+            "(pip install -e)"
+        )
+    return None
 
 
 def problems() -> list[str]:
@@ -31,8 +88,8 @@ def problems() -> list[str]:
         found.append(f"mujoco {mujoco_version} installed; robosuite 1.5.2 needs 3.3.x")
     try:
         robosuite_version = metadata.version("robosuite")
-        if robosuite_version != "1.5.2":
-            found.append(f"robosuite {robosuite_version} installed; the project needs 1.5.2")
+        if robosuite_version != ROBOSUITE_VERSION:
+            found.append(f"robosuite {robosuite_version} installed; the project needs {ROBOSUITE_VERSION}")
     except metadata.PackageNotFoundError:
         found.append("robosuite is not installed (make setup installs it with --no-deps)")
     os.environ.setdefault("MUJOCO_GL", "egl")

@@ -10,6 +10,7 @@ can hold and writes the object database.
 
 from __future__ import annotations
 
+import logging
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,7 @@ from perception.object_database import DatabaseError, DatabaseNotFoundError, Obj
 from perception.pipeline import FrameResult, PosePipeline
 
 DEFAULT_DATABASE = Path("build/perception_db")
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -145,7 +147,7 @@ def command_perceive(
         print(f"error: --db: {error}", file=sys.stderr)
         return 2
     if note:
-        print(f"note: {note}", file=sys.stderr)
+        logger.warning("%s", note)
     with open_cell(cell, seed, render=True) as session:
         result = perceive_scene(session, database)
     report = result.report

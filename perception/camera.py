@@ -3,16 +3,17 @@
 The simulator's rendered camera implements the same protocol in
 ``executive.backends.sim.rendered_camera`` (perception never imports a backend).
 
-:class:`OpenCVCaptureCamera` is the hardware boundary: it was written against OpenCV's
-``VideoCapture`` API but has never run against a physical camera in this project (no
-camera is attached to the development machines); its tests only cover the failure paths.
-The paper's OAK-D Pro shows up as a UVC device, so ``VideoCapture(index)`` reads its RGB
-stream without the optional DepthAI SDK.
+:class:`OpenCVCaptureCamera` is the hardware boundary, a real cell's camera source: it is
+written against OpenCV's ``VideoCapture`` API and tested against a fake capture device
+(``tests/unit/test_opencv_capture_camera.py``); no physical camera is attached to the
+development machines. The paper's OAK-D Pro shows up as a UVC device, so
+``VideoCapture(index)`` reads its RGB stream without the optional DepthAI SDK.
 """
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -46,18 +47,31 @@ class Camera(Protocol):
 
 
 class OpenCVCaptureCamera:
-    """A real camera read through ``cv2.VideoCapture`` (UNTESTED hardware boundary).
+    """A real camera read through ``cv2.VideoCapture``.
 
     Args:
         name: The camera's name in the cell file.
         model: Its calibration; frames must have the calibrated resolution.
         source: Device index (``0``) or a stream URL / device path.
+        open_capture: Opens ``source``; returns an object with ``VideoCapture``'s
+            ``isOpened()``, ``set(property, value)``, ``read() -> (ok, frame_bgr)`` and
+            ``release()`` (default ``cv2.VideoCapture``; a test passes a fake device).
+
+    Raises:
+        CameraError: The source cannot be opened.
     """
 
-    def __init__(self, name: str, model: PinholeCamera, source: int | str = 0):
+    def __init__(
+        self,
+        name: str,
+        model: PinholeCamera,
+        source: int | str = 0,
+        *,
+        open_capture: Callable[[int | str], Any] = cv2.VideoCapture,
+    ):
         self.name = name
         self.model = model
-        self._capture = cv2.VideoCapture(source)
+        self._capture = open_capture(source)
         if not self._capture.isOpened():
             raise CameraError(f"camera {name!r}: cannot open video source {source!r}")
         self._capture.set(cv2.CAP_PROP_FRAME_WIDTH, model.intrinsics.width_px)

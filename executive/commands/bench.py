@@ -26,10 +26,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control = bench_commands.add_parser(
         "control", help="Tables 2 and 3 in simulation: whole skill chains per method"
     )
-    control.add_argument("cells", type=Path, nargs="+")
+    control.add_argument("cells", type=Path, nargs="+", metavar="CELL.yaml", help="simulator cells")
     control.add_argument("--trials", type=positive_int, default=20, help="seeds per cell (from --seed)")
-    control.add_argument("--seed", type=non_negative_int, default=0)
-    control.add_argument("--methods", default="ours,robocraft,heuristic,oracle")
+    control.add_argument("--seed", type=non_negative_int, default=0, help="the first scene seed")
+    control.add_argument(
+        "--methods", default="ours,robocraft,heuristic,oracle", help="comma-separated methods to compare"
+    )
     control.add_argument("--oracle-trials", type=positive_int, help="fewer seeds for the (slow) oracle")
     control.add_argument(
         "--oracle-candidates", type=positive_int, default=32, help="GNN-best candidates re-scored in sim"
@@ -67,13 +69,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=non_negative_int,
         help="rollout worker processes for the planned methods (default: the cells' planner.workers; 0: none)",
     )
-    control.add_argument("--json", type=Path)
+    control.add_argument(
+        "--report", type=Path, metavar="PATH", help="write the table and every trial as JSON"
+    )
+    control.add_argument("--json", type=Path, dest="report", help=argparse.SUPPRESS)  # the old name
     control.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """``executive bench control``: the output checked first (exit 2), then the benchmark."""
-    claim = claim_outputs(Output("--json", args.json))
+    claim = claim_outputs(Output("--report", args.report))
     if claim is None:
         return EXIT_BAD_INPUT
     with claim:
@@ -161,12 +166,12 @@ def _bench(args: argparse.Namespace) -> int:
             pool.close()
     table = summarise(results)
     print(markdown(table))
-    if args.json:
+    if args.report:
         from executive.cell.report import write_json_atomically
 
         trials = [dataclasses.asdict(result) for result in results]  # per (cell, method, seed)
         write_json_atomically(
-            args.json, {"skills": list(chain) if chain else None, "rows": table, "trials": trials}
+            args.report, {"skills": list(chain) if chain else None, "rows": table, "trials": trials}
         )
-        print(f"written to {args.json}")
+        print(f"report written to {args.report}")
     return EXIT_SUCCESS

@@ -25,11 +25,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--cell", type=Path, default=Path("cell_configs/collection.yaml"), help="a collection cell"
     )
-    parser.add_argument("--skill", required=True, choices=skill_names())
-    parser.add_argument("--episodes", type=positive_int, default=300)
-    parser.add_argument("--workers", type=positive_int, default=2)
-    parser.add_argument("--seed", type=non_negative_int, default=0)
-    parser.add_argument("--particles-per-object", type=positive_int, default=64)
+    parser.add_argument("--skill", required=True, choices=skill_names(), help="the primitive executed")
+    parser.add_argument("--episodes", type=positive_int, default=300, help="episodes to record in all")
+    parser.add_argument("--workers", type=positive_int, default=2, help="simulator processes")
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of the cells and parameters drawn"
+    )
+    parser.add_argument(
+        "--particles-per-object",
+        type=positive_int,
+        default=64,
+        help="points recorded per object, uniform in its volume",
+    )
     parser.add_argument(
         "--near-heuristic",
         type=float,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
@@ -10,20 +11,28 @@ from executive.commands.common import EXIT_BAD_INPUT, EXIT_SUCCESS, Output, clai
 from executive.config.loading import CHECKPOINT_DIR
 
 DEFAULT_CHECKPOINT_DIR = CHECKPOINT_DIR
+logger = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from skills.registry import skill_names
 
     parser = subparsers.add_parser("eval-dynamics", help="Table 1: rollout errors of dynamics models")
-    parser.add_argument("--skill", required=True, choices=skill_names())
-    parser.add_argument("--data", type=Path, required=True)
-    parser.add_argument("--split", default="test", choices=["test", "validation", "train", "all"])
+    parser.add_argument("--skill", required=True, choices=skill_names(), help="the primitive the data is of")
+    parser.add_argument("--data", type=Path, required=True, help="a dataset folder (executive collect --out)")
+    parser.add_argument(
+        "--split", default="test", choices=["test", "validation", "train", "all"], help="the episodes scored"
+    )
     parser.add_argument("--models", default="ours,robocraft,object", help="shipped checkpoints by name")
     parser.add_argument("checkpoints", nargs="*", help="checkpoint files (instead of --models)")
-    parser.add_argument("--json", type=Path)
+    parser.add_argument(
+        "--report", type=Path, metavar="PATH", help="write the errors and paired bootstraps as JSON"
+    )
+    parser.add_argument("--json", type=Path, dest="report", help=argparse.SUPPRESS)  # the old name
     parser.add_argument("--figure", type=Path, help="PNG comparing predicted and true particles")
-    parser.add_argument("--figure-episodes", type=positive_int, default=3)
+    parser.add_argument(
+        "--figure-episodes", type=positive_int, default=3, help="episodes (rows) in the --figure"
+    )
     parser.add_argument(
         "--record",
         type=Path,
@@ -39,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: --figure: {args.figure}: give an image file name, e.g. figure.png", file=sys.stderr)
         return EXIT_BAD_INPUT
     claim = claim_outputs(
-        Output("--json", args.json),
+        Output("--report", args.report),
         Output("--figure", args.figure),
         # The record merges under its own lock (models.dynamics.test_errors): two
         # evaluations recording at once both land, so it is not claimed here.
@@ -52,12 +61,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _writable_image(path: Path) -> bool:
-    """Whether Pillow writes an image format with ``path``'s extension."""
-    from PIL import Image
+    """Whether matplotlib writes an image format with ``path``'s extension (png, svg, pdf, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
 
-    Image.init()
-    format_name = Image.registered_extensions().get(path.suffix.lower())
-    return format_name is not None and format_name in Image.SAVE
+    return path.suffix[1:].lower() in FigureCanvasBase.get_supported_filetypes()
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -94,7 +101,7 @@ def _run(args: argparse.Namespace) -> int:
     errors = {"static (no motion)": [static_errors(episode) for episode in episodes]}
     for name, model in models.items():
         errors[name] = [episode_errors(model, episode) for episode in episodes]
-        print(f"evaluated {name} on {len(episodes)} episodes", file=sys.stderr)
+        logger.info("evaluated %s on %d episodes", name, len(episodes))
     summary = {name: summarise(values) for name, values in errors.items()}
     print(
         f'| {args.skill} | MSE mm^2 | MSE / 1000 (the paper\'s "MSE (mm)" column) | EMD mm | CD mm | episodes |'
@@ -118,10 +125,11 @@ def _run(args: argparse.Namespace) -> int:
                 print(
                     f"paired MSE difference {first} - {second}: {mean:.2f} mm^2, 95% CI [{low:.2f}, {high:.2f}]"
                 )
-    if args.json:
+    if args.report:
         payload = {name: row for name, row in summary.items()}
         payload["paired_bootstrap"] = comparisons
-        write_json_atomically(args.json, payload)
+        write_json_atomically(args.report, payload)
+        print(f"report written to {args.report}")
     if args.record:
         from models.dynamics.test_errors import record_test_errors
 

@@ -14,7 +14,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("cell", type=Path, metavar="CELL.yaml")
     parser.add_argument("--seed", type=non_negative_int, help="scene seed (default: the cell's seed)")
     parser.add_argument("--save-images", type=Path, metavar="DIR", help="write annotated camera images")
-    parser.add_argument("--json", type=Path, metavar="PATH", help="write the per-object report as JSON")
+    parser.add_argument("--report", type=Path, metavar="PATH", help="write the per-object report as JSON")
+    parser.add_argument("--json", type=Path, dest="report", help=argparse.SUPPRESS)  # the old name
     parser.add_argument(
         "--db",
         type=Path,
@@ -26,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     claim = claim_outputs(
-        Output("--json", args.json), Output("--save-images", args.save_images, directory=True)
+        Output("--report", args.report), Output("--save-images", args.save_images, directory=True)
     )
     if claim is None:
         return EXIT_BAD_INPUT
@@ -38,4 +39,4 @@ def run(args: argparse.Namespace) -> int:
         except ConfigError as error:
             print_problems(error)
             return EXIT_BAD_INPUT
-        return perceive(cell, args.seed, args.save_images, args.json, args.db)
+        return perceive(cell, args.seed, args.save_images, args.report, args.db)

@@ -99,7 +99,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=describe(EVALUATION_SEEDS),
         help=f"scene seeds within {describe(EVALUATION_SEEDS)}, e.g. 0-19 or 0,3",
     )
-    evaluate.add_argument("--json", type=Path, help="also write the per-seed results and the summary here")
+    evaluate.add_argument(
+        "--report", type=Path, metavar="PATH", help="write the per-seed results and the summary as JSON"
+    )
+    evaluate.add_argument("--json", type=Path, dest="report", help=argparse.SUPPRESS)  # the old name
     evaluate.set_defaults(handler=run_eval)
 
 
@@ -200,7 +203,7 @@ def run_eval(args: argparse.Namespace) -> int:
     missing = _extra_missing()
     if missing:
         return _error(missing)
-    claim = claim_outputs(Output("--json", args.json))
+    claim = claim_outputs(Output("--report", args.report))
     if claim is None:
         return EXIT_BAD_INPUT
     from executive.backends.session import SceneError, SimulationError, UnsupportedCellError
@@ -224,8 +227,9 @@ def run_eval(args: argparse.Namespace) -> int:
             f"CD {summary['cd_mm']['mean']:.1f} ± {summary['cd_mm']['std']:.1f} mm, "
             f"success {summary['success_rate']:.2f}, item stowed {summary['item_stowed_rate']:.2f}"
         )
-        if args.json is not None:
+        if args.report is not None:
             from executive.cell.report import write_json_atomically
 
-            write_json_atomically(args.json, report(policy, args.cell, results))
+            write_json_atomically(args.report, report(policy, args.cell, results))
+            print(f"report written to {args.report}")
     return EXIT_SUCCESS

@@ -85,10 +85,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--seed", type=non_negative_int, help="--sim only: the first scene's seed (default: the cell's seed)"
     )
-    parser.add_argument(
-        "--quiet", action="store_true", help="log warnings only (not each executive connecting)"
-    )
-    parser.set_defaults(handler=run)
+    # The driver logs each executive connecting and going at INFO: shown by default; -q
+    # (executive's) leaves warnings and errors.
+    parser.set_defaults(handler=run, default_log_level=logging.INFO)
 
 
 def simulated_copy(cell: LoadedCell) -> LoadedCell:
@@ -159,16 +158,7 @@ def run(args: argparse.Namespace) -> int:
         print_problems(error)
         return EXIT_BAD_INPUT
 
-    _log_to_stderr(args.quiet)
     return _serve(cell, simulated, args.seed, args.clock or "lockstep")
-
-
-def _log_to_stderr(quiet: bool) -> None:
-    # The driver's own lines (each refusal, executives coming and going); others' warnings only.
-    logging.basicConfig(
-        level=logging.WARNING, format="robot-server %(levelname)s %(name)s: %(message)s", stream=sys.stderr
-    )
-    logging.getLogger("executive").setLevel(logging.WARNING if quiet else logging.INFO)
 
 
 def _serve_kortex(cell: LoadedCell, args: argparse.Namespace) -> int:
@@ -198,7 +188,6 @@ def _serve_kortex(cell: LoadedCell, args: argparse.Namespace) -> int:
         connection.close()
         print(f"error: --kortex {args.kortex}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    _log_to_stderr(args.quiet)
     backend = cell.config.backend
     server = RobotServer(
         session,

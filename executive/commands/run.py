@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,8 @@ from executive.commands.common import (
     print_problems,
 )
 from executive.config.loading import ConfigError, load_cell
+
+logger = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -95,10 +98,8 @@ def _run(args: argparse.Namespace) -> int:
         if stop_event.is_set():
             raise KeyboardInterrupt  # a second Ctrl-C (or SIGTERM): stop at once
         name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
-        print(
-            f"interrupt ({name}): halting the tree after this tick (Ctrl-C again to quit at once)",
-            file=sys.stderr,
-            flush=True,
+        logger.warning(
+            "interrupt (%s): halting the tree after this tick (Ctrl-C again to quit at once)", name
         )
         stop_event.set()
 
@@ -151,6 +152,8 @@ def _run_until_stopped(args: argparse.Namespace, stop_event) -> int:
         verdict = "SUCCESS" if report["success"] else "FAILED"
         if report["interrupted"] is not None:
             verdict = "INTERRUPTED"
+        elif report.get("error"):  # a seed whose scene could not be built (--trials)
+            verdict = f"FAILED ({report['error']})"
         print(f"{report['cell']} seed {report['seed']}: {verdict} ({report['duration_s']:.2f} s)")
         print(_step_table(report))
         print(_object_table(report))
@@ -168,6 +171,9 @@ def _run_until_stopped(args: argparse.Namespace, stop_event) -> int:
         stop_event=stop_event,
         on_line=lambda line: print(line, flush=True),
         on_report=show,
+        # --trials: a seed whose scene cannot be built is one failed trial (exit 1), not a lost
+        # run; a single run still refuses it (exit 2).
+        report_scene_failures=bool(args.trials),
     )
     try:
         reports = run_tree_trials(cell, seeds, options)
@@ -187,7 +193,7 @@ def _run_until_stopped(args: argparse.Namespace, stop_event) -> int:
         from executive.tree.skill_leaves import wait_for_abandoned_plans
 
         if wait_for_abandoned_plans():  # else the process can abort at exit (exit 134)
-            print("waited for an abandoned plan to stop", file=sys.stderr)
+            logger.info("waited for an abandoned plan to stop")
     if not reports:
         print("interrupted before the first run", file=sys.stderr)
         return EXIT_TASK_FAILED

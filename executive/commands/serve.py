@@ -60,8 +60,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="start with the queue paused (resume with the instant action resume)",
     )
-    parser.add_argument("--quiet", action="store_true", help="log warnings only (not each order)")
-    parser.set_defaults(handler=run)
+    # The service logs each order at INFO: shown by default; -q (executive's) leaves
+    # warnings and errors.
+    parser.set_defaults(handler=run, default_log_level=logging.INFO)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,10 +102,6 @@ def _serve(args: argparse.Namespace, cell, config, file: Path | None, flag: str,
     from executive.wms.journal import JournalError
     from executive.wms.service import WmsService
 
-    logging.basicConfig(
-        level=logging.WARNING, format="serve %(levelname)s %(name)s: %(message)s", stream=sys.stderr
-    )
-    logging.getLogger("executive").setLevel(logging.WARNING if args.quiet else logging.INFO)
     seed = cell.config.seed if args.seed is None else args.seed
     service = WmsService(
         cell,

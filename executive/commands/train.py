@@ -21,8 +21,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from skills.registry import skill_names
 
     parser = subparsers.add_parser("train", help="train a dynamics model on a collected dataset")
-    parser.add_argument("--skill", required=True, choices=skill_names())
-    parser.add_argument("--model", required=True, choices=["ours", "robocraft", "object"])
+    parser.add_argument("--skill", required=True, choices=skill_names(), help="the primitive the data is of")
+    parser.add_argument(
+        "--model",
+        required=True,
+        choices=["ours", "robocraft", "object"],
+        help="the particle GNN, the RoboCraft baseline, or the object-level baseline",
+    )
     parser.add_argument(
         "--data",
         type=Path,
@@ -33,8 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--out", type=Path, required=True, help="checkpoint path (.pt); figures go beside it as .json"
     )
-    parser.add_argument("--epochs", type=positive_int, default=200)
-    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument(
+        "--epochs", type=positive_int, default=200, help="passes over the training episodes, at most"
+    )
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="the training's random seed")
     parser.add_argument(
         "--steps",
         "--max-steps",

@@ -189,7 +189,7 @@ def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
 
 
 def report(policy: LoadedPolicy, cell_path: Path, results: list[EpisodeResult]) -> dict[str, Any]:
-    """The evaluation as plain data (``executive rl eval --json``)."""
+    """The evaluation as plain data (``executive rl eval --report``)."""
     provenance = policy.provenance
     return {
         "policy": str(policy.folder),

@@ -10,7 +10,7 @@ sharing caches and memory bandwidth).
 
 Results are bit-identical to scoring in the planning process: a candidate's rollout never
 depends on the other rows of its batch, on the batch's size or on the thread count (each
-graph is built from its own candidate's state; ``tests/unit/test_rollout_pool.py`` checks
+graph is built from its own candidate's state; ``tests/sim/test_rollout_pool.py`` checks
 the costs bit for bit), so a pool changes a plan's time, never its outcome.
 
 Lifecycle: :class:`RolloutPool` starts its workers when it is made (forked where that is

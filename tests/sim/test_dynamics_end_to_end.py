@@ -46,7 +46,7 @@ def test_train_then_evaluate(dataset, tmp_path, model):
         "--split",
         "all",
         str(checkpoint),
-        "--json",
+        "--report",
         str(report),
     )
     assert evaluated.returncode == 0, evaluated.stderr

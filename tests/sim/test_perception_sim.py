@@ -1,8 +1,8 @@
 """The vision pipeline on rendered scenes: a few fixed scenes with honest tolerances.
 
 Tolerances: the benchmark's medians are about 0.5 mm / 0.01 deg (top) and 1 mm / 0.1 deg
-(side); a found object here must be within 5 mm and 2 deg, the issue's targets with a
-margin only on the angle. Seeds 0 of setup_a, setup_c, setup_d and setup_f were looked at
+(side); a found object here must be within 5 mm and 2 deg, the pipeline's targets (5 mm,
+3 deg) with a margin only on the angle. Seeds 0 of setup_a, setup_c, setup_d and setup_f were looked at
 during development (setup_d: the 2.8 cm book and the 4 cm sugar box, thin front faces;
 setup_c and setup_f: the lint roller and the Clorox bottle, which are no cuboids). setup_f
 seed 0 holds the book between the Kellogg's box and the leaning lint roller: with OpenCV's
@@ -118,7 +118,7 @@ def test_perceive_and_build_db_commands(tmp_path):
         "0",
         "--db",
         str(tmp_path / "db"),
-        "--json",
+        "--report",
         str(report_path),
         "--save-images",
         str(tmp_path / "images"),

@@ -245,7 +245,7 @@ def test_a_short_parameterised_ppo_run_writes_a_policy_that_evaluates(tmp_path):
 
     report = tmp_path / "eval.json"
     evaluated = run_executive(
-        "rl", "eval", "--policy", str(out), "--cell", CELL, "--seeds", "0", "--json", str(report)
+        "rl", "eval", "--policy", str(out), "--cell", CELL, "--seeds", "0", "--report", str(report)
     )
     assert evaluated.returncode == 0, evaluated.stderr
     results = json.loads(report.read_text())

@@ -70,12 +70,12 @@ BAD_OUTPUTS = [
     ("run", ["run", CELL, "--trials", "20", "--log", "{under_file}"], "--log", "{under_file}"),
     ("run", ["run", CELL, "--video", "{dir}"], "--video", "{dir}"),
     ("skill", ["skill", CELL, "--skill", "push", "--heuristic", "--report", "{dir}"], "--report", "{dir}"),
-    ("perceive", ["perceive", CELL, "--json", "{dir}"], "--json", "{dir}"),
+    ("perceive", ["perceive", CELL, "--report", "{dir}"], "--report", "{dir}"),
     ("perceive", ["perceive", CELL, "--save-images", "{file}"], "--save-images", "{file}"),
     (
         "eval-dynamics",
-        ["eval-dynamics", "--skill", "push", "--data", "d", "--json", "{dir}"],
-        "--json",
+        ["eval-dynamics", "--skill", "push", "--data", "d", "--report", "{dir}"],
+        "--report",
         "{dir}",
     ),
     (
@@ -104,7 +104,7 @@ BAD_OUTPUTS = [
         "--out",
         "{dir}",
     ),
-    ("bench", ["bench", "control", CELL, "--json", "{dir}"], "--json", "{dir}"),
+    ("bench", ["bench", "control", CELL, "--report", "{dir}"], "--report", "{dir}"),
 ]
 
 
