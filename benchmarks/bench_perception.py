@@ -10,8 +10,9 @@ their configured resolution and the pipeline runs once per frame. Per camera it 
 the fraction of objects found, the median position error (distance between centres) and
 median angle error (angle of the rotation between estimate and truth, so it includes the
 degrees of freedom the cell's geometry fixes), and median ms per frame (SIFT, matching,
-homographies, lifting; rendering excluded). The targets of the perception issue are
-printed beside them. Development looked at seeds 0-9 only; the default seeds are unseen.
+homographies, lifting; rendering excluded). The pipeline's targets (found >= 95 % per
+object, median errors <= 5 mm and <= 3 deg) are printed beside them. Development looked at
+seeds 0-9 only; the default seeds are unseen.
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ Usage: .venv/bin/python benchmarks/bench_rollout_throughput.py --checkpoint mode
 Takes one test episode's start scene and its recorded gripper motions, perturbs the planned
 gripper motion per candidate (as different skill parameters would), and rolls all candidates
 through every key pose with the model, in chunks. Prints candidates/s and seconds per 1,000
-candidates. The planner issue makes this fast; this is the starting figure.
+candidates: the plain rollout's throughput, before the planner's pool, shared prefix and
+fused path (docs/planner.md, "Speed").
 """
 
 from __future__ import annotations

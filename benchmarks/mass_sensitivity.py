@@ -41,7 +41,7 @@ from models.dynamics.metrics import mse_mm2  # noqa: E402
 # The collection cell's density ranges (cell_configs/collection.yaml), kg/m^3, by role.
 SHELF_BOX_DENSITY_KG_M3 = (50.0, 300.0)
 ITEM_DENSITY_KG_M3 = (100.0, 400.0)
-# The transport floor measured by dynamics_noise_floor.py (2026-12-13, 60 test episodes).
+# The transport floor measured by dynamics_noise_floor.py (60 test episodes; benchmarks/README.md).
 TRANSPORT_FLOOR_MM2 = 717.0
 
 

@@ -31,8 +31,8 @@ table_item:
   edge_inset_m: {min: 0.0, max: 0.01}
   yaw_deg: {min: -3, max: 3}
 cameras:
-  # Over the table (placement unchanged). 640x480 (the paper's OAK-D Pro does 1080p): at
-  # 320x240 a 6.5 cm wide jug was a 29 px strip with too few keypoints.
+  # Over the table, at 640x480 (the paper's OAK-D Pro does 1080p): at 320x240 a 6.5 cm
+  # wide jug is a 29 px strip with too few keypoints.
   - name: top
     position_in_world_m: [-0.28, 0.05, 1.50]
     look_at_in_world_m: [-0.28, 0.05, 0.80]
@@ -72,7 +72,7 @@ planner:
   workers: 2  # processes that score candidates, one core each: the same plans, faster (models/planning/rollout_pool.py)
 model:
   kind: ours
-  second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)
+  second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (docs/planner.md)
 demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)
 perception:
   source: ground_truth

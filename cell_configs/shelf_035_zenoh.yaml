@@ -42,8 +42,8 @@ table_item:
   edge_inset_m: {min: 0.0, max: 0.01}
   yaw_deg: {min: -3, max: 3}
 cameras:
-  # Over the table (placement unchanged). 640x480 (the paper's OAK-D Pro does 1080p): at
-  # 320x240 a 6.5 cm wide jug was a 29 px strip with too few keypoints.
+  # Over the table, at 640x480 (the paper's OAK-D Pro does 1080p): at 320x240 a 6.5 cm
+  # wide jug is a 29 px strip with too few keypoints.
   - name: top
     position_in_world_m: [-0.28, 0.05, 1.50]
     look_at_in_world_m: [-0.28, 0.05, 0.80]
@@ -82,14 +82,14 @@ planner:
   time_limit_s: 10.0  # a cap: 1,000 candidates take 1.4-1.9 s per skill on 2 cores with 2 workers (benchmarks/bench_planning.py)
   workers: 2  # processes that score candidates, one core each: the same plans, faster (models/planning/rollout_pool.py)
   # Search from the heuristic first (half the samples around it) and keep it unless the
-  # model predicts a gain beyond its own test error (README, Planning). These are the defaults.
+  # model predicts a gain beyond its own test error (docs/planner.md). These are the defaults.
   prior: heuristic
   prior_fraction: 0.5
   prior_spread: 0.15
   trust_margin: test_error
 model:
   kind: ours
-  second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (README, Planning)
+  second_opinion: ours_p16  # a second model must confirm a planned gain over the heuristic (docs/planner.md)
 demonstration: demos/shelf_035_sweep_push_transport.yaml  # keyframes the planner aims at (see skills/goals.py for how they map)
 perception:
   source: ground_truth

@@ -70,8 +70,8 @@ PositiveVector3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
 class FloatRange(StrictModel):
     """A closed interval ``[min, max]``; sampling is uniform within it."""
 
-    min: FiniteFloat
-    max: FiniteFloat
+    min: FiniteFloat  # lower end, in the unit of the key that holds the range
+    max: FiniteFloat  # upper end, at least min
 
     @model_validator(mode="after")
     def _ordered(self) -> FloatRange:
@@ -103,8 +103,8 @@ class TiltRange(FloatRange):
 class VectorRange(StrictModel):
     """Per-axis interval of a 3-vector (e.g. box sizes along x, y, z)."""
 
-    min: PositiveVector3
-    max: PositiveVector3
+    min: PositiveVector3  # lower ends along x, y, z, in the unit of the key that holds the range
+    max: PositiveVector3  # upper ends along x, y, z, each at least its min
 
     @model_validator(mode="after")
     def _ordered(self) -> VectorRange:
@@ -121,7 +121,7 @@ class VectorRange(StrictModel):
 class SimBackend(StrictModel):
     """The robosuite cell."""
 
-    kind: Literal["sim"]
+    kind: Literal["sim"]  # selects this backend
     control_rate_hz: Annotated[float, Field(gt=0, le=500)] = 20.0  # OSC control rate, Hz
     settle_steps: Annotated[int, Field(ge=0, le=5000)] = 1500  # max physics steps to settle objects
     osc_kp: Annotated[float, Field(gt=0, le=2000)] = 300.0  # OSC stiffness (robosuite default 150)
@@ -153,7 +153,7 @@ class ZenohSimulator(StrictModel):
 class ZenohBackend(StrictModel):
     """A robot driver reached over eclipse-zenoh (``executive/backends/zenoh``, docs/zenoh-robot.md)."""
 
-    kind: Literal["zenoh"]
+    kind: Literal["zenoh"]  # selects this backend
     endpoints: list[ZenohEndpoint] = Field(min_length=1)  # zenoh locators, e.g. tcp/127.0.0.1:7447
     key_prefix: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+(/[A-Za-z0-9_.:\-]+)*$")]  # e.g. stow/cell_1
     # The simulated driver's settings; None: the simulator's defaults. Read only by
@@ -201,7 +201,7 @@ class RobotConfig(StrictModel):
 class ShelfPose(StrictModel):
     """Where the shelf's frame sits in the world (front-centre of the board's top face)."""
 
-    position_in_world_m: Vector3
+    position_in_world_m: Vector3  # the shelf frame's origin in the world, m
     yaw_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0  # rotation about world z
 
 
@@ -218,7 +218,7 @@ class ShelfConfig(StrictModel):
         0.40  # height above the board that counts as inside, m
     )
     friction: Annotated[float, Field(gt=0, le=5)] = 0.8  # sliding friction coefficient
-    pose: ShelfPose
+    pose: ShelfPose  # where the shelf's frame sits in the world
 
     @field_validator("width_m")
     @classmethod
@@ -237,14 +237,14 @@ class RandomBox(StrictModel):
 
     size_m: VectorRange  # full extent x (depth), y (thickness), z (height), m
     density_kg_m3: PositiveRange  # kg/m^3
-    friction: Annotated[float, Field(gt=0, le=5)] = 0.8
+    friction: Annotated[float, Field(gt=0, le=5)] = 0.8  # sliding friction coefficient
 
 
 class ObjectChoice(StrictModel):
     """Exactly one of a catalog object (by key) or a random box."""
 
     catalog: str | None = None  # key in cell_configs/catalog/objects.yaml
-    random_box: RandomBox | None = None
+    random_box: RandomBox | None = None  # a box drawn per seed
     tilt_deg: TiltRange | None = None  # overrides the section's tilt range for this object, deg
 
     @model_validator(mode="after")
@@ -257,7 +257,7 @@ class ObjectChoice(StrictModel):
 class ShelfObjectsConfig(StrictModel):
     """The 2-4 objects standing or leaning inside the shelf at start."""
 
-    objects: list[ObjectChoice]
+    objects: list[ObjectChoice]  # 2-4 objects: catalog items or random boxes
     tilt_deg: TiltRange = TiltRange(min=18.0, max=30.0)  # lean about the shelf's x axis, deg
     lean_towards: Literal["negative_y", "positive_y", "random"] = "negative_y"  # wall they lean on
     depth_offset_m: FloatRange = FloatRange(min=-0.01, max=0.01)  # object centre vs shelf mid-depth, m
@@ -279,7 +279,7 @@ class ShelfObjectsConfig(StrictModel):
 class TableItemConfig(StrictModel):
     """The flat item lying on the table, long axis perpendicular to the table's +y edge."""
 
-    object: ObjectChoice
+    object: ObjectChoice  # the item to stow
     center_x_in_world_m: FiniteFloat = -0.28  # item centre along the table edge, m
     edge_inset_m: FloatRange = FloatRange(min=0.0, max=0.01)  # item end face to table edge, inwards, m
     yaw_deg: FloatRange = FloatRange(min=-3.0, max=3.0)  # yaw noise about z, deg
@@ -309,9 +309,11 @@ class CameraConfig(StrictModel):
     ``distortion`` instead.
     """
 
+    # The camera's name: ``top`` (over the table) and ``side`` (facing the shelf's open front)
+    # are the ones perception reads.
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
-    position_in_world_m: Vector3
-    look_at_in_world_m: Vector3
+    position_in_world_m: Vector3  # the optical centre, m
+    look_at_in_world_m: Vector3  # a point on the optical axis, m
     resolution_px: tuple[Annotated[int, Field(ge=16, le=4096)], Annotated[int, Field(ge=16, le=4096)]] = (
         320,
         240,
@@ -346,6 +348,8 @@ FallbackName = Literal["replan", "heuristic", "operator", "abort"]
 class PlannerBudget(StrictModel):
     """How much search one plan may spend."""
 
+    # The search (models/planning/optimisers.py): random shooting, the cross-entropy method, or
+    # gradient descent through the model from the best random candidates.
     optimizer: Literal["random_shooting", "cem", "gradient_descent"] = "random_shooting"
     samples: Annotated[int, Field(ge=1, le=1_000_000)] = 1000  # candidates in total per plan
     iterations: Annotated[int, Field(ge=1, le=1000)] = (
@@ -356,8 +360,8 @@ class PlannerBudget(StrictModel):
     # for the perceived scene and draws ``prior_fraction`` of the random samples around them
     # (std ``prior_spread`` of each bound's width); ``none`` samples the bounds only.
     prior: Literal["heuristic", "none"] = "heuristic"
-    prior_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5
-    prior_spread: Annotated[float, Field(gt=0, le=1)] = 0.15
+    prior_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5  # share of samples drawn around the prior
+    prior_spread: Annotated[float, Field(gt=0, le=1)] = 0.15  # their std, as a share of each bound's width
     # ``test_error``: keep the prior unless the model predicts a gain larger than its own
     # measured test MSE (models/checkpoints/test_errors.json); ``none``: the best prediction wins.
     trust_margin: Literal["test_error", "none"] = "test_error"
@@ -377,23 +381,24 @@ class PlannerBudget(StrictModel):
 class PlannerOverrides(StrictModel):
     """Partial :class:`PlannerBudget` for a fallback step."""
 
+    # Each key replaces the cell's ``planner`` key of the same name for this step; null keeps it.
     optimizer: Literal["random_shooting", "cem", "gradient_descent"] | None = None
-    samples: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
-    iterations: Annotated[int, Field(ge=1, le=1000)] | None = None
-    time_limit_s: Annotated[float, Field(gt=0, le=600)] | None = None
-    prior: Literal["heuristic", "none"] | None = None
-    prior_fraction: Annotated[float, Field(ge=0, le=1)] | None = None
-    prior_spread: Annotated[float, Field(gt=0, le=1)] | None = None
-    trust_margin: Literal["test_error", "none"] | None = None
-    cost: Literal["keyframe", "success"] | None = None
+    samples: Annotated[int, Field(ge=1, le=1_000_000)] | None = None  # candidates in total per plan
+    iterations: Annotated[int, Field(ge=1, le=1000)] | None = None  # CEM iterations
+    time_limit_s: Annotated[float, Field(gt=0, le=600)] | None = None  # wall-clock cap per plan, s
+    prior: Literal["heuristic", "none"] | None = None  # where the search looks first
+    prior_fraction: Annotated[float, Field(ge=0, le=1)] | None = None  # share of samples around the prior
+    prior_spread: Annotated[float, Field(gt=0, le=1)] | None = None  # their std, share of each bound's width
+    trust_margin: Literal["test_error", "none"] | None = None  # when a plan may replace the prior
+    cost: Literal["keyframe", "success"] | None = None  # what the plan minimises
 
 
 class SkillFallback(StrictModel):
     """A fallback that runs a skill step (e.g. sweep again before transport again)."""
 
-    skill: SkillName
+    skill: SkillName  # a registered skill: sweep, push or transport
     bounds: dict[str, tuple[FiniteFloat, FiniteFloat]] | None = None  # parameter bound overrides
-    planner: PlannerOverrides | None = None
+    planner: PlannerOverrides | None = None  # planner budget overrides for this step
 
     @field_validator("bounds")
     @classmethod
@@ -415,7 +420,7 @@ Fallback = Annotated[
 class SkillStep(StrictModel):
     """One step of the skill sequence with its parameter bounds and recovery."""
 
-    skill: SkillName
+    skill: SkillName  # a registered skill: sweep, push or transport, in that order
     bounds: dict[str, tuple[FiniteFloat, FiniteFloat]]  # parameter name -> (min, max), in its unit
     max_duration_s: Annotated[float, Field(gt=0, le=120)]  # T_skl: execution time limit, s
     retry: Annotated[int, Field(ge=0, le=10)] = 0  # extra attempts, each re-perceived and re-planned
@@ -460,8 +465,10 @@ class SuccessConfig(StrictModel):
 
 
 class ModelConfig(StrictModel):
-    """Which learned dynamics model plans each skill (the dynamics issue ships them)."""
+    """Which learned dynamics model plans each skill (``models/checkpoints/`` ships them)."""
 
+    # The model family: ours (particles, dynamic-static edges), robocraft (particles) or object
+    # (one node per object); the checkpoint is models/checkpoints/{skill}_{kind}.pt.
     kind: Literal["ours", "robocraft", "object"] = "ours"
     checkpoints: dict[SkillName, str] = {}  # skill -> checkpoint path
     # torch.compile each model's message passing: plans 1.1-1.7x faster after a one-time
@@ -480,14 +487,14 @@ class ModelConfig(StrictModel):
     # replaces the heuristic only if the members agree that it gains by more than that spread.
     ensemble: list[Annotated[str, Field(pattern=r"^[a-z0-9_]+$")]] = []
     ensemble_top_k: Annotated[int, Field(ge=1, le=1000)] = 16  # candidates the members score per plan
-    ensemble_spread_weight: Annotated[float, Field(ge=0, le=10)] = 1.0
+    ensemble_spread_weight: Annotated[float, Field(ge=0, le=10)] = 1.0  # std multiple added to the mean cost
 
 
 class IntRange(StrictModel):
     """A closed integer interval ``[min, max]``."""
 
-    min: int
-    max: int
+    min: int  # lower end
+    max: int  # upper end, at least min
 
     @model_validator(mode="after")
     def _ordered(self) -> IntRange:
@@ -519,6 +526,8 @@ class CollectionConfig(StrictModel):
 class PerceptionConfig(StrictModel):
     """Where the Perceive step gets the scene state."""
 
+    # ``ground_truth``: the simulator's object poses; ``vision``: SIFT on the top and side
+    # cameras (perception/, executive/cell/vision.py).
     source: Literal["ground_truth", "vision"] = "ground_truth"
 
 
@@ -553,23 +562,23 @@ class WmsConfig(StrictModel):
 class CellConfig(StrictModel):
     """One stowing cell: fixtures, objects, cameras, skills and how success is judged."""
 
-    cell_id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+$")]
-    description: str = ""
+    cell_id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:\-]+$")]  # names the cell in reports and keys
+    description: str = ""  # free text for people
     seed: Annotated[int, Field(ge=0, lt=2**32)] = 0  # default scene seed
-    backend: Backend = SimBackend(kind="sim")
-    robot: RobotConfig = RobotConfig()
-    table: TableConfig = TableConfig()
-    shelf: ShelfConfig
-    shelf_objects: ShelfObjectsConfig
-    table_item: TableItemConfig
-    cameras: list[CameraConfig] = Field(min_length=1)
-    skills: list[SkillStep] = Field(min_length=1)
-    success: SuccessConfig = SuccessConfig()
-    planner: PlannerBudget = PlannerBudget()
-    model: ModelConfig = ModelConfig()
-    demonstration: str | None = None  # path of the demonstration file (the planner issue's)
+    backend: Backend = SimBackend(kind="sim")  # what serves the robot and cameras: sim or zenoh
+    robot: RobotConfig = RobotConfig()  # the arm and its limits
+    table: TableConfig = TableConfig()  # the table the item lies on
+    shelf: ShelfConfig  # the shelf the item is stowed into
+    shelf_objects: ShelfObjectsConfig  # the objects leaning in the shelf at start
+    table_item: TableItemConfig  # the item to stow
+    cameras: list[CameraConfig] = Field(min_length=1)  # the cell's cameras
+    skills: list[SkillStep] = Field(min_length=1)  # the task: an ordered subset of the skills
+    success: SuccessConfig = SuccessConfig()  # when the task counts as done
+    planner: PlannerBudget = PlannerBudget()  # how each skill's parameters are searched
+    model: ModelConfig = ModelConfig()  # the dynamics models the planner predicts with
+    demonstration: str | None = None  # path of the demonstration file the planner's goals come from
     collection: CollectionConfig | None = None  # only for data collection cells
-    perception: PerceptionConfig = PerceptionConfig()
+    perception: PerceptionConfig = PerceptionConfig()  # where the scene state comes from
     wms: WmsConfig = WmsConfig()  # the stow-order service (``executive serve``), optional
 
     @field_validator("skills")

@@ -1,12 +1,17 @@
 #!/usr/bin/env bash
-# The commands that produced the shipped checkpoints (see README.md here for the figures).
+# The commands that produced the shipped uniform-point checkpoints (README.md here has the
+# figures; the push and transport "ours" and "object" models on box corners come from
+# train_table1.sh instead).
 # Usage: bash models/checkpoints/train_defaults.sh QUEUE
 #   QUEUE: transport | push_sweep | all (the full models of Table 1: {skill}_ours_full, _robocraft,
-#   _object), reduced (the shipped default "ours", {skill}_ours.pt, sized for the planner's 2 s
-#   target: 8 particles per object; sweep 4 senders per relation, width 48; push 6 and 64;
-#   transport 4 and 32, retrained 2026-12-12 in place of 4 and 48), reduced_p16_transport_push | reduced_p16_sweep (the previous default,
-#   {skill}_ours_p16.pt: 16 particles, 6 senders, width 64). Two queues ran side by side, one
-#   thread each (OMP_NUM_THREADS=1).
+#   _object), reduced ("ours" reduced for the planner's 2 s target, {skill}_ours.pt: 8 particles
+#   per object; sweep 4 senders per relation, width 48; push 6 and 64; transport 4 and 32),
+#   reduced_p16_transport_push | reduced_p16_sweep ({skill}_ours_p16.pt, the second opinion:
+#   16 particles, 6 senders, width 64). Two queues ran side by side, one thread each
+#   (OMP_NUM_THREADS=1).
+#   NB: the push and transport lines of `all` (_object) and `reduced` (_ours) write the
+#   uniform-point models over the shipped corner models of the same names; of those two
+#   queues only sweep_object.pt and sweep_ours.pt are shipped as trained here.
 # Datasets first (not committed):
 #   executive collect --skill S --episodes 300 --workers 2 --seed 0 --out data/S/train
 #   executive collect --skill S --episodes 60 --workers 2 --seed 1 --out data/S/test
@@ -34,7 +39,7 @@ if [[ $queue == push_sweep || $queue == all ]]; then
     for skill in push sweep; do for model in ours robocraft object; do train "$skill" "$model" 600; done; done
 fi
 if [[ $queue == reduced ]]; then  # ran as two queues: transport | push, then sweep
-    train_reduced transport 900 8 4 32 ours  # was 8 4 48 until 2026-12-12 (still in git history)
+    train_reduced transport 900 8 4 32 ours
     train_reduced push 600 8 6 64 ours
     train_reduced sweep 600 8 4 48 ours
 fi

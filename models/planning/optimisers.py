@@ -46,15 +46,15 @@ class Budget:
         starts: Gradient descent's parallel starts. 32: a step's forward and backward pass
             is latency-bound at these sizes, so 32 starts x 15 steps took 1.4-1.5x less
             time than 16 x 31 (both at a descent share of 0.5) and found costs as low or
-            lower in 8 of 9 plans (2026-12-13, shelf_035 seeds 0-2 of each skill, the
-            shipped models on a 2-worker pool).
+            lower in 8 of 9 plans (shelf_035 seeds 0-2 of each skill, the shipped models on
+            a 2-worker pool; benchmarks/README.md, "Gradient descent's settings").
         learning_rate: Gradient descent's step size (normalised units): Adam's, or the line
             search's spacing (its k-th trial lies k of these along the gradient's direction).
         descent_share: Gradient descent's share of ``samples`` spent on its steps x starts
             (the rest is its random batch, scored without a gradient). 0.2 (6 steps of 32
             starts in 1,000): a candidate with a gradient costs 2.2-2.5x one without (the
             backward pass costs about what the forward does), and on 18 plans (shelf_035 seeds
-            0-5 of each skill, the shipped models on a 2-worker pool, no prior, 2026-12-13)
+            0-5 of each skill, the shipped models on a 2-worker pool, no prior)
             0.2 found costs within 1 % of 0.5's on average (within -5 to +6 % per plan) in
             1.5x less time; 0.1 was 0.7-2 % worse, random shooting alone 2.6-4.5 % worse.
             Around the cells' heuristic prior: within 2 % per skill (geometric means).
@@ -67,7 +67,7 @@ class Budget:
             6: its plans took 0.70-0.79x Adam's time (around the cells' prior), and found
             costs within about 1 % of Adam's (2 % lower on transport) on 36 plans
             (shelf_035, seeds 0-11 of each skill, the shipped models on a 2-worker pool, no
-            prior; 2026-12-13). README, Planning: Speed now.
+            prior; benchmarks/README.md, "Gradient descent's settings").
         line_search_trials: The line search's points per gradient (a round is one gradient
             and this many points: 5, so the default budget's 6 steps are one round, whose
             farthest point lies 5 learning rates away, as far as Adam's 5 steps can go).

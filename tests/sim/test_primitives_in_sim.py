@@ -1,7 +1,7 @@
 """The primitives really work in the simulated cell (heuristic parameters, fixed seeds).
 
 One sweep -> push -> transport chain per seed of shelf_035.yaml; each skill is judged by
-what it is for. Thresholds are the issue's: sweep lowers the mean tilt in at least 8 of 10,
+what it is for. Thresholds: sweep lowers the mean tilt in at least 8 of 10,
 push leaves the grasp's overhang (REQUIRED_OVERHANG_M) in at least 9, transport releases the
 item inside the shelf and upright in at least 7. Measured when written: 10, 10 and 10 of 10.
 """

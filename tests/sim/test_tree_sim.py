@@ -24,7 +24,7 @@ BAD_TRANSPORT = {"y_m": 0.5}
 def test_heuristic_run_through_the_cli_with_log_video_and_report(tmp_path):
     report_path, log_path, video_path = tmp_path / "run.json", tmp_path / "run.jsonl", tmp_path / "run.mp4"
     result = run_executive(
-        "run", str(CELL), "--heuristic", "--seed", "0",  # seed 1: the sweep tips the stack over (README)
+        "run", str(CELL), "--heuristic", "--seed", "0",  # seed 1: the sweep tips the stack over (benchmarks/README.md)
         "--report", str(report_path), "--log", str(log_path), "--video", str(video_path),
     )  # fmt: skip
     assert result.returncode in (0, 1), result.stderr
@@ -114,7 +114,8 @@ def test_planned_shelf_035_stows_on_two_seeds_with_the_shipped_models_at_a_tenth
     """The product's job, planned, end to end: success on seeds 4 and 5 (about 30 s each).
 
     A tenth of the cell's samples keeps this in the default suite; the full-budget figure
-    (19 of 20 seeds) is in the README and in the slow test below.
+    (19 of 20 seeds) is in benchmarks/README.md ("Twenty seeds per cell on the tree") and in
+    the slow test below.
     """
     reports = run_tree_trials(
         load_cell(CELL), [4, 5], RunOptions(budget_scale=0.1, on_line=lambda line: None)
@@ -145,10 +146,11 @@ def test_planned_run_fills_the_planner_keys_with_a_small_budget():
 
 @pytest.mark.slow
 def test_planned_shelf_035_succeeds_on_several_seeds_with_the_shipped_models():
-    """The issue's figure: the full-budget planned tree stows and proves it (about a minute per seed).
+    """The product's figure: the full-budget planned tree stows and proves it (about a minute per seed).
 
-    NB: fails on seed 1 as measured on 2026-12-12 (19 of seeds 0-19 succeed): the planner
-    overrode the heuristic transport and the item pushed shelf_2 over.
+    NB: seed 1 is the one failure of the twenty-seed measurement (19 of seeds 0-19 succeed,
+    benchmarks/README.md): the heuristic transport, after the second opinion's veto, pushes
+    shelf_2 over.
     """
     reports = run_tree_trials(load_cell(CELL), [0, 1, 2])
     assert [r["success"] for r in reports] == [True, True, True], [

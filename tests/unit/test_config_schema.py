@@ -924,7 +924,7 @@ def test_model_second_opinion_loads_that_kind_for_each_skill(
     path = write_cell(cell_dir, mutated(base_data, (("model", "second_opinion"), "ours_p16")))
     _, models, second = load_planner_parts(load_cell(path))
     assert set(second) == set(models) == {"sweep", "push", "transport"}
-    for skill, model in second.items():  # the previous default: 16 particles per object
+    for skill, model in second.items():  # the second opinion's models: 16 particles per object
         assert model.config.particles_per_object == 16 != models[skill].config.particles_per_object
     assert load_planner_parts(load_cell(path), kind="robocraft")[2] == {}  # it belongs to ours
     without = write_cell(cell_dir, mutated(base_data, (("model", "second_opinion"), None)), "without.yaml")

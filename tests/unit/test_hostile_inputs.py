@@ -24,7 +24,7 @@ from tests.cli_helpers import ROOT, run_executive
 CELL_DIR = ROOT / "cell_configs"
 BASE_TEXT = (CELL_DIR / "shelf_035.yaml").read_text(encoding="utf-8")
 DEMO = DEMOS_DIR / "shelf_035_sweep_push_transport.yaml"
-HANG_GUARD_S = 60  # each refusal takes about a second; the inputs below used to hang for minutes
+HANG_GUARD_S = 60  # each refusal takes about a second; unguarded, the inputs below hang for minutes
 
 # A "billion laughs": 9 anchors, each a list of 9 aliases of the one before (9**9 values).
 ALIAS_BOMB = 'a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]\n' + "".join(
