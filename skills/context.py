@@ -85,13 +85,17 @@ def _scalar(value: float) -> torch.Tensor:
     return torch.tensor(float(value), dtype=torch.float64)
 
 
-def context_from_scene(scene: SceneState, *, table_top_m: float, table_edge_y_m: float) -> SkillContext:
+def context_from_scene(
+    scene: SceneState, *, table_top_m: float, table_edge_y_m: float, lean_sign: float | None = None
+) -> SkillContext:
     """Builds the context of a decision from a perceived scene.
 
     Args:
         scene: The perceived scene (shelf objects and the item).
         table_top_m: Height of the table top (fixed cell geometry).
         table_edge_y_m: World y of the table edge the item lies at.
+        lean_sign: The side already decided (:func:`skills.scene.lean_sign_of` with the run's
+            earlier decision); None decides it from ``scene`` alone.
     """
     import torch
 
@@ -106,7 +110,7 @@ def context_from_scene(scene: SceneState, *, table_top_m: float, table_edge_y_m:
         tops.append(corners[:, 2].max())
         low_ys.append(corners[:, 1].min())
         high_ys.append(corners[:, 1].max())
-    lean_sign = lean_sign_of(scene)
+    lean_sign = lean_sign_of(scene) if lean_sign is None else float(lean_sign)
     if shelf_objects:
         free_start = max(high_ys) if lean_sign > 0 else min(low_ys)
     else:

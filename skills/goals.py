@@ -235,13 +235,17 @@ def _current(obj: ObjectState) -> ObjectGoal:
     return ObjectGoal(obj.name, "pose", None, obj.position_in_world_m, obj.quaternion_wxyz_in_world)
 
 
-def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> SkillGoal:
+def goals_for(
+    demonstration: Demonstration, skill: str, scene: SceneState, lean_sign: float | None = None
+) -> SkillGoal:
     """The goal of ``skill`` in ``scene`` (the module docstring states the rule).
 
     Args:
         demonstration: The demonstration (any shelf width and object count).
         skill: One of the demonstration's skills.
         scene: The scene the skill starts from.
+        lean_sign: The side the run already decided (the decision's context); None decides
+            it from ``scene`` alone (:func:`skills.scene.lean_sign_of`).
 
     Raises:
         KeyError: The demonstration has no keyframe for ``skill``.
@@ -252,7 +256,7 @@ def goals_for(demonstration: Demonstration, skill: str, scene: SceneState) -> Sk
         )
     traits = primitive(skill)
     shelf = scene.shelf
-    lean_sign = lean_sign_of(scene)
+    lean_sign = lean_sign_of(scene) if lean_sign is None else float(lean_sign)
     keyframe, before = demonstration.keyframe(skill), demonstration.before(skill)
     if lean_sign != demonstration.lean_sign:
         keyframe, before = keyframe.mirrored(), before.mirrored()

@@ -158,7 +158,7 @@ class SceneState:
 LEAN_GAP_TIE_M = 0.01  # side gaps closer than this: the objects' roll decides
 
 
-def lean_sign_of(scene: SceneState) -> float:
+def lean_sign_of(scene: SceneState, previous: float | None = None) -> float:
     """+1 when the shelf objects stand or lean at the shelf's -y wall (free space on +y), else -1.
 
     Decided by where the free space is: the larger of the two gaps between the shelf
@@ -166,6 +166,11 @@ def lean_sign_of(scene: SceneState) -> float:
     :data:`LEAN_GAP_TIE_M` of each other does the objects' mean roll (which wall their tops
     lean towards) decide. The roll alone flips for a stack swept upright, whose last few
     degrees can lean either way, and would put the free space where the objects are.
+
+    ``previous``: the side decided earlier in the same run (``CellSkills`` keeps it). On a
+    tie it is kept rather than re-read from the roll, so the side cannot flip between a
+    skill's retries when thin, nearly upright objects stand in the middle of a roomy shelf;
+    only clear gaps change it.
     """
     shelf = scene.shelf
     shelf_objects = [obj for obj in scene.objects if obj.role == "shelf"]
@@ -177,6 +182,8 @@ def lean_sign_of(scene: SceneState) -> float:
     gap_negative = float(corners[:, 1].min()) + half_width
     if abs(gap_positive - gap_negative) >= LEAN_GAP_TIE_M:
         return 1.0 if gap_positive > gap_negative else -1.0
+    if previous is not None:
+        return float(previous)
     inverse = rotation_about("z", shelf.yaw_rad).T
     rolls = []
     for obj in shelf_objects:

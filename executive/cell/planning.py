@@ -138,11 +138,11 @@ class SkillPlanner:
         ``settings``: anything with the planner section's ``cost`` (default: the cell's
         ``planner``); the success thresholds are the cell's ``success`` section.
         """
-        goal = goals_for(self.demonstration, skill, scene)
+        context = self.skills.context(scene)
+        goal = goals_for(self.demonstration, skill, scene, lean_sign=float(context.lean_sign))
         planning = model_scene(scene, self.models[skill])
         chosen = primitive(skill)
         particles_goal = goal_particles(planning, goal, item_inside=chosen.item_must_end_inside)
-        context = self.skills.context(scene)
         problem = PlanningProblem(
             primitive=chosen,
             context=context,

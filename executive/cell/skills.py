@@ -21,7 +21,7 @@ from skills.heuristics import heuristic_parameters
 from skills.parameter_spaces import ParameterSpace
 from skills.registry import primitive
 from skills.robot import KeyPose, Robot
-from skills.scene import SceneState
+from skills.scene import SceneState, lean_sign_of
 
 
 @dataclass
@@ -72,6 +72,7 @@ class CellSkills:
         self.steps = {step.skill: step for step in config.skills}
         self.limits = config.primitive_limits()
         self.table_edge_y_m = self.limits.table_edge_y_m
+        self.lean_sign: float | None = None  # the side the objects lean on, once decided
 
     def space(self, skill: str) -> ParameterSpace:
         """The skill's parameter space in this cell."""
@@ -80,9 +81,14 @@ class CellSkills:
         return ParameterSpace.from_bounds(skill, self.steps[skill].bounds)
 
     def context(self, scene: SceneState) -> SkillContext:
-        """The decision context of ``scene``."""
+        """The decision context of ``scene``. The side the objects lean on is decided once per
+        run and kept on a tie (:func:`skills.scene.lean_sign_of`), so retries agree."""
+        self.lean_sign = lean_sign_of(scene, self.lean_sign)
         return context_from_scene(
-            scene, table_top_m=self.cell.config.table.top_height_m, table_edge_y_m=self.table_edge_y_m
+            scene,
+            table_top_m=self.cell.config.table.top_height_m,
+            table_edge_y_m=self.table_edge_y_m,
+            lean_sign=self.lean_sign,
         )
 
     def heuristic(self, skill: str) -> dict[str, float]:

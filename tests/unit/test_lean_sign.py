@@ -54,3 +54,16 @@ def test_with_equal_gaps_the_roll_decides(tilt_deg, sign):
 
 def test_no_shelf_objects_means_plus_one():
     assert lean_sign_of(_scene()) == 1.0
+
+
+def test_a_tie_keeps_the_side_decided_earlier_in_the_run():
+    """Thin, nearly upright objects in the middle of a roomy shelf: the gaps tie and the roll
+    (1 deg either way) would flip the side between retries; the run's earlier decision holds."""
+    towards_positive = _scene(_box("a", -0.02, -1.0), _box("b", 0.02, -1.0))  # tops lean to +y
+    towards_negative = _scene(_box("a", -0.02, 1.0), _box("b", 0.02, 1.0))
+    assert lean_sign_of(towards_positive) != lean_sign_of(towards_negative)  # the roll alone flips
+    for previous in (1.0, -1.0):
+        assert lean_sign_of(towards_positive, previous) == previous
+        assert lean_sign_of(towards_negative, previous) == previous
+    clear = _scene(*(_box(f"s{i}", -0.12 + 0.045 * i, 25.0) for i in range(3)))
+    assert lean_sign_of(clear, previous=-1.0) == 1.0  # clear gaps still decide
