@@ -12,10 +12,16 @@ pose; success is the cell's success check; ``item_stowed`` is the item's part of
 only part the 2-skill set can pass, since it leaves the shelf objects leaning).
 
 Methods: ``ours`` and ``robocraft`` plan each skill with that model's shipped checkpoints;
-``object`` likewise with the object-level model; ``heuristic`` uses the hand-written rules;
+``object`` likewise with the object-level model; ``ours_rs`` is the paper's planner, uniform
+random shooting on ``ours`` with none of the cell's safeguards (no heuristic prior, no trust
+margin, no second opinion, no ensemble); ``heuristic`` uses the hand-written rules;
 ``oracle`` (evaluation only) plans with ``ours``, then executes the GNN's best
 ``ORACLE_CANDIDATES`` candidates in the simulator from the same physics state and keeps the
 one whose *real* outcome costs least (an upper bound on what better prediction could buy).
+The model-free baselines of Table 2 (``sac``, ``ppo``, ``param_ppo``, :data:`RL_METHODS`)
+are trained policies (``executive rl train``, one per cell) evaluated with their
+deterministic action on the same seeds by :func:`executive.rl.evaluation.evaluate`, whose
+final goal and metrics are this module's (:mod:`executive.rl.final_goal`).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,7 +39,8 @@ from executive.config.demonstrations import DEMOS_DIR, load_demonstration
 from executive.config.loading import LoadedCell
 from executive.success_check import check_success
 
-METHODS = ("ours", "robocraft", "object", "heuristic", "oracle")
+RL_METHODS = ("sac", "ppo", "param_ppo")  # executive.rl.methods.METHOD_NAMES
+METHODS = ("ours", "ours_rs", "robocraft", "object", "heuristic", "oracle", *RL_METHODS)
 ORACLE_CANDIDATES = 32
 
 
@@ -191,9 +199,26 @@ class _OracleServices:
 def _method_cell(cell, method: str, chain: tuple[str, ...], prior: str | None):
     """The cell as ``method`` runs it: its model kind, prior and skill chain."""
     config = cell.config
-    kind = "ours" if method in ("oracle", "heuristic") else method
+    kind = "ours" if method in ("oracle", "heuristic", "ours_rs") else method
     model = config.model
-    if kind != model.kind:
+    if method == "ours_rs":  # the paper's planner: the model alone decides
+        model = model.model_copy(
+            update={"kind": "ours", "second_opinion": None, "checkpoints": {}, "ensemble": []}
+        )
+        prior = "none"
+        config = config.model_copy(
+            update={
+                "planner": config.planner.model_copy(
+                    update={
+                        "optimizer": "random_shooting",
+                        "trust_margin": "none",
+                        "iterations": 1,
+                        "cost": "keyframe",
+                    }
+                )
+            }
+        )
+    elif kind != model.kind:
         # Another kind's shipped checkpoints; the cell's committee and named checkpoints
         # belong to its own kind.
         model = model.model_copy(
@@ -218,6 +243,15 @@ _DECISION_OF_SOURCE = {
 }
 
 
+class PolicyError(Exception):
+    """A model-free baseline has no usable trained policy for a cell."""
+
+
+def policy_folder(policies_dir: Path, cell: LoadedCell, method: str) -> Path:
+    """Where ``method``'s trained policy for ``cell`` lives: ``POLICIES/CELL_ID/METHOD``."""
+    return Path(policies_dir) / cell.config.cell_id / method
+
+
 def run_control(
     cells: list[LoadedCell],
     methods: list[str],
@@ -228,13 +262,18 @@ def run_control(
     oracle_candidates: int = ORACLE_CANDIDATES,
     prior: str | None = None,
     pool=None,
+    policies_dir: Path | None = None,
     progress=print,
 ) -> list[TrialResult]:
     """Runs every (cell, method, seed) chain; see the module docstring.
 
     ``prior`` (``heuristic`` or ``none``) overrides each cell's planner prior. ``pool``: a
     :class:`models.planning.rollout_pool.RolloutPool` that scores the planned methods'
-    candidates (the caller owns it; the same plans, faster).
+    candidates (the caller owns it; the same plans, faster). ``policies_dir``: where the RL
+    methods' policies are (:func:`policy_folder`).
+
+    Raises:
+        PolicyError: An RL method without a trained policy for a cell (or one that does not fit it).
     """
     from executive.cell.run import RunOptions, run_tree_trials
 
@@ -242,6 +281,11 @@ def run_control(
     for cell in cells:
         chain = skills_override or tuple(step.skill for step in cell.config.skills)
         for method in methods:
+            if method in RL_METHODS:
+                results += _policy_trials(
+                    cell, method, seeds_per_cell[cell.config.cell_id], policies_dir, progress
+                )
+                continue
             trials = _MethodTrials(
                 _method_cell(cell, method, chain, prior), method, oracle_candidates, progress
             )
@@ -256,6 +300,47 @@ def run_control(
             )
             run_tree_trials(trials.cell, seeds_per_cell[cell.config.cell_id], options)
             results += trials.results
+    return results
+
+
+def _policy_trials(
+    cell: LoadedCell, method: str, seeds: list[int], policies_dir, progress
+) -> list[TrialResult]:
+    """The trials of a trained model-free policy (:mod:`executive.rl.evaluation`)."""
+    from executive.rl.evaluation import evaluate, load_policy
+    from executive.rl.seeds import SeedError
+    from executive.rl.training import TrainingError
+
+    folder = policy_folder(policies_dir or Path("models/policies"), cell, method)
+    try:
+        policy = load_policy(folder)
+        if policy.provenance.get("method") != method:
+            raise PolicyError(f"{folder} holds a {policy.provenance.get('method')!r} policy, not {method!r}")
+        episodes = evaluate(policy, cell.path, seeds, progress=lambda line: None)
+    except (TrainingError, SeedError) as error:
+        raise PolicyError(
+            f"{method}: {error} (train one: executive rl train --method {method} --cell {cell.path} --out {folder})"
+        ) from None
+    results = []
+    for episode in episodes:
+        trial = TrialResult(
+            cell.config.cell_id,
+            method,
+            episode.seed,
+            episode.success,
+            episode.item_stowed,
+            episode.mse_mm2,
+            episode.emd_mm,
+            episode.cd_mm,
+            statuses=dict(episode.skills),
+            decisions={skill: method for skill in episode.skills},
+        )
+        results.append(trial)
+        progress(
+            f"{trial.cell} {method} seed {trial.seed}: "
+            f"{'SUCCESS' if trial.success else ('item stowed' if trial.item_stowed else 'failed')} "
+            f"MSE {trial.mse_mm2:.0f} mm^2, {episode.env_steps} env steps {trial.statuses}"
+        )
     return results
 
 
@@ -367,6 +452,23 @@ def decisions_text(decisions: dict[str, dict[str, int]]) -> str:
         f"{skill} " + " / ".join(f"{count} {decision}" for decision, count in counts.items())
         for skill, counts in decisions.items()
     )
+
+
+def table2_markdown(table: dict[str, dict[str, Any]]) -> str:
+    """The summary in the paper's Table 2 layout: final-state MSE in mm^2 and, as the paper
+    prints it, in mm^2 / 1000; EMD and CD in mm (mean ± std); success and item-stowed rates."""
+    lines = [
+        "| cell | method | trials | MSE mm^2 | MSE mm^2/1000 (the paper's column) | EMD mm | CD mm | success | item stowed |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in table.values():
+        mse, emd, cd = row["mse_mm2"], row["emd_mm"], row["cd_mm"]
+        lines.append(
+            f"| {row['cell']} | {row['method']} | {row['trials']} | {mse['mean']:.0f} ± {mse['std']:.0f} | "
+            f"{mse['mean'] / 1000:.3f} ± {mse['std'] / 1000:.3f} | {emd['mean']:.1f} ± {emd['std']:.1f} | "
+            f"{cd['mean']:.1f} ± {cd['std']:.1f} | {row['success_rate']:.2f} | {row['item_stowed_rate']:.2f} |"
+        )
+    return "\n".join(lines)
 
 
 def markdown(table: dict[str, dict[str, Any]]) -> str:

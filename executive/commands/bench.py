@@ -30,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control.add_argument("--trials", type=positive_int, default=20, help="seeds per cell (from --seed)")
     control.add_argument("--seed", type=non_negative_int, default=0, help="the first scene seed")
     control.add_argument(
-        "--methods", default="ours,robocraft,heuristic,oracle", help="comma-separated methods to compare"
+        "--methods",
+        default="ours,robocraft,heuristic,oracle",
+        help="comma-separated methods to compare: ours, ours_rs, robocraft, object, heuristic, oracle, sac, ppo, param_ppo",
     )
     control.add_argument("--oracle-trials", type=positive_int, help="fewer seeds for the (slow) oracle")
     control.add_argument(
@@ -70,6 +72,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="rollout worker processes for the planned methods (default: the cells' planner.workers; 0: none)",
     )
     control.add_argument(
+        "--policies",
+        type=Path,
+        default=Path("models/policies"),
+        metavar="DIR",
+        help="the RL methods' trained policies, one folder per cell and method: DIR/CELL_ID/METHOD",
+    )
+    control.add_argument(
         "--report", type=Path, metavar="PATH", help="write the table and every trial as JSON"
     )
     control.add_argument("--json", type=Path, dest="report", help=argparse.SUPPRESS)  # the old name
@@ -92,7 +101,15 @@ def _with_section(cell, section: str, **update):
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from executive.cell.control_benchmark import METHODS, markdown, run_control, summarise
+    from executive.cell.control_benchmark import (
+        METHODS,
+        RL_METHODS,
+        PolicyError,
+        markdown,
+        run_control,
+        summarise,
+        table2_markdown,
+    )
     from executive.cell.open import UnsupportedCellError
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -106,6 +123,9 @@ def _bench(args: argparse.Namespace) -> int:
             "error: --skills: the shipped demonstrations cover push,transport and sweep,push,transport",
             file=sys.stderr,
         )
+        return EXIT_BAD_INPUT
+    if chain is not None and any(method in RL_METHODS for method in methods):
+        print("error: --skills: the RL policies act on the cell's whole skill chain", file=sys.stderr)
         return EXIT_BAD_INPUT
     cells = []
     for path in args.cells:
@@ -142,7 +162,8 @@ def _bench(args: argparse.Namespace) -> int:
     from executive.cell.planning import start_pool
 
     workers = args.workers if args.workers is not None else max(cell.config.planner.workers for cell in cells)
-    pool = start_pool(cells[0], workers) if any(method != "heuristic" for method in methods) else None
+    planned = [method for method in methods if method != "heuristic" and method not in RL_METHODS]
+    pool = start_pool(cells[0], workers) if planned else None
     try:
         for method in methods:
             trials = args.oracle_trials if method == "oracle" and args.oracle_trials else args.trials
@@ -156,16 +177,20 @@ def _bench(args: argparse.Namespace) -> int:
                 oracle_candidates=args.oracle_candidates,
                 prior=None if args.prior == "cell" else args.prior,
                 pool=pool,
+                policies_dir=args.policies,
                 progress=lambda line: print(line, flush=True),
             )
-    except UnsupportedCellError as error:
+    except (UnsupportedCellError, PolicyError) as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:
         if pool is not None:
             pool.close()
     table = summarise(results)
-    print(markdown(table))
+    # Table 2's layout where its methods are compared (the paper's planner or a model-free
+    # baseline among them), else Table 3's.
+    paper_table2 = any(method in RL_METHODS or method == "ours_rs" for method in methods)
+    print(table2_markdown(table) if paper_table2 else markdown(table))
     if args.report:
         from executive.cell.report import write_json_atomically
 

@@ -228,7 +228,7 @@ def test_robosuite_make_builds_the_cell_for_the_kinova3_and_refuses_other_robots
 def test_a_short_parameterised_ppo_run_writes_a_policy_that_evaluates(tmp_path):
     from stable_baselines3 import PPO
 
-    out = tmp_path / "param_ppo"
+    out = tmp_path / "policies" / "shelf_035" / "param_ppo"  # bench control's --policies layout
     trained = run_executive(
         "rl", "train", "--method", "param_ppo", "--cell", CELL, "--steps", "3", "--rollout-steps", "3",
         "--envs", "1", "--out", str(out), "--seed", "150", "--no-progress",
@@ -254,6 +254,23 @@ def test_a_short_parameterised_ppo_run_writes_a_policy_that_evaluates(tmp_path):
     assert {"mse_mm2", "emd_mm", "cd_mm", "success", "item_stowed"} <= set(episode)
     assert results["summary"]["mse_mm2"]["mean"] == episode["mse_mm2"] > 0
     assert "seed 0:" in evaluated.stdout
+
+    # Table 2: bench control scores the same policy on the same seed as rl eval does.
+    table = tmp_path / "table2.json"
+    benched = run_executive(
+        "bench", "control", CELL, "--methods", "param_ppo", "--trials", "1",
+        "--policies", str(tmp_path / "policies"), "--report", str(table),
+    )  # fmt: skip
+    assert benched.returncode == 0, benched.stderr
+    assert "MSE mm^2/1000 (the paper's column)" in benched.stdout
+    row = json.loads(table.read_text())["rows"]["shelf_035/param_ppo"]
+    assert row["trials"] == 1 and row["mse_mm2"]["mean"] == pytest.approx(episode["mse_mm2"], rel=1e-9)
+    assert row["success_rate"] == float(episode["success"])
+    missing = run_executive(
+        "bench", "control", CELL, "--methods", "sac", "--trials", "1", "--policies", str(tmp_path / "policies")
+    )  # fmt: skip
+    assert missing.returncode == 2 and missing.stderr.count("\n") == 1
+    assert missing.stderr.startswith("error: sac: ") and "executive rl train --method sac" in missing.stderr
 
 
 @pytest.mark.parametrize("method", ["ppo", "sac"])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from executive.cell.control_benchmark import TrialResult, markdown, summarise
@@ -45,3 +47,36 @@ def test_the_summary_counts_each_skills_decisions_and_the_table_shows_them():
     row = summarise(rows)["shelf_035/ours"]
     assert row["decisions"] == {"sweep": {"planned": 1, "kept": 2}, "push": {"planned": 1, "vetoed": 1}}
     assert "sweep 1 planned / 2 kept, push 1 planned / 1 vetoed" in markdown(summarise(rows))
+
+
+def test_ours_rs_is_the_papers_planner_without_the_cells_safeguards():
+    from executive.cell.control_benchmark import _method_cell
+    from executive.config.loading import load_cell
+
+    cell = load_cell("cell_configs/shelf_035.yaml")
+    model = cell.config.model.model_copy(update={"ensemble": ["ours_e1"]})
+    cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
+    config = _method_cell(cell, "ours_rs", ("sweep", "push", "transport"), None).config
+    assert (config.model.kind, config.model.second_opinion, config.model.ensemble) == ("ours", None, [])
+    planner = config.planner
+    assert (planner.prior, planner.trust_margin, planner.optimizer, planner.cost) == (
+        "none", "none", "random_shooting", "keyframe",
+    )  # fmt: skip
+    assert planner.samples == cell.config.planner.samples  # the same budget as ours
+    assert _method_cell(cell, "ours", ("sweep", "push", "transport"), None).config.model.ensemble == [
+        "ours_e1"
+    ]
+
+
+def test_table_2_prints_the_papers_mse_column_beside_mm2():
+    from executive.cell.control_benchmark import table2_markdown
+
+    rows = [
+        TrialResult("shelf_035", "sac", seed, False, False, mse, 30.0, 40.0)
+        for seed, mse in ((0, 1000.0), (1, 3000.0))
+    ]
+    text = table2_markdown(summarise(rows))
+    assert (
+        "| shelf_035 | sac | 2 | 2000 ± 1000 | 2.000 ± 1.000 | 30.0 ± 0.0 | 40.0 ± 0.0 | 0.00 | 0.00 |"
+        in text
+    )
