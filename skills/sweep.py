@@ -17,6 +17,7 @@ within the cell's ``max_tilt_deg`` and inside the shelf.
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -55,6 +56,16 @@ SWEEP_TILT_DEG = 5.0
 # the last object past upright on 3 of 10 seeds (shelf_035 seeds 0-9, benchmarks/README.md).
 SWEEP_OVERTRAVEL_M = -0.01
 GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction
+
+
+@functools.cache
+def _turned_fingers_wxyz() -> torch.Tensor:
+    """:func:`~skills.primitive.down_fingers_along_x_wxyz` turned half a turn about the tool's
+    own (approach) axis, (4,)."""
+    import torch
+
+    half_turn = quaternion_about_axis("z", torch.tensor(torch.pi, dtype=torch.float64))
+    return quaternion_multiply(down_fingers_along_x_wxyz(), half_turn)
 
 
 def mean_shelf_tilt_deg(scene: SceneState) -> float:
@@ -110,7 +121,12 @@ class Sweep(Primitive):
         # Tilt about the shelf's x axis: positive theta tips the fingers towards the lean wall.
         tilt = quaternion_about_axis("x", -s * torch.deg2rad(theta_deg))
         shelf_yaw = quaternion_about_axis("z", context.shelf_yaw_rad)
-        orientation = quaternion_multiply(shelf_yaw, quaternion_multiply(tilt, down_fingers_along_x_wxyz()))
+        # The gripper is mirrored with the scene: for objects leaning on the +y wall it turns
+        # half a turn about its own axis. The same fingers then meet the stack from the other
+        # side; without the turn the arm stalls against the stack (on shelf_035's scenes
+        # mirrored, every heuristic sweep stopped short with the objects at 15-17 deg).
+        fingers = torch.where(s > 0, down_fingers_along_x_wxyz(), _turned_fingers_wxyz())
+        orientation = quaternion_multiply(shelf_yaw, quaternion_multiply(tilt, fingers))
         retreat = context.shelf_to_world(
             torch.stack([torch.full_like(y, -RETREAT_M), torch.zeros_like(y), clear], dim=-1)
         )

@@ -190,3 +190,33 @@ def test_poses_declared_free_of_the_parameters_are(skill):
     if count < len(primitive.specs):  # the next pose does depend on them
         rest = poses.positions_in_world_m[:, count]
         assert not torch.equal(rest, rest[:1].expand_as(rest))
+
+
+def test_the_sweep_is_mirrored_with_the_lean_side_gripper_included():
+    """Objects on the +y wall: the same motion mirrored about the shelf's centre plane, the
+    gripper turned half a turn about its own axis (its fingers meet the stack from the other side)."""
+    sweep, space = PRIMITIVES["sweep"], SPACES["sweep"]
+    params = space.to_physical(torch.tensor([[0.6, -0.2, 0.1, 0.3]], dtype=torch.float64))
+    mirrored_params = params * torch.tensor([-1.0, 1.0, 1.0, 1.0], dtype=torch.float64)
+    left = sweep.key_poses(_context(lean_sign=1.0), params)
+    right = sweep.key_poses(_context(lean_sign=-1.0, free_start_m=-0.09, free_end_m=-0.175), mirrored_params)
+    centre_y = -0.05  # the shelf frame's origin in world y
+    flip = torch.tensor([1.0, -1.0, 1.0], dtype=torch.float64)
+    mirrored = (left.positions_in_world_m - torch.tensor([0, centre_y, 0])) * flip + torch.tensor(
+        [0, centre_y, 0]
+    )
+    torch.testing.assert_close(right.positions_in_world_m[:, :4], mirrored[:, :4])  # the retreat is central
+    fingers_left = rotate_vector(
+        left.quaternions_wxyz_in_world, torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64)
+    )
+    fingers_right = rotate_vector(
+        right.quaternions_wxyz_in_world, torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64)
+    )
+    torch.testing.assert_close(fingers_right[..., 0], -fingers_left[..., 0])  # turned half a turn
+    approach_left = rotate_vector(
+        left.quaternions_wxyz_in_world, torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    )
+    approach_right = rotate_vector(
+        right.quaternions_wxyz_in_world, torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    )
+    torch.testing.assert_close(approach_right, approach_left * flip)  # the tilt mirrored
