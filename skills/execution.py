@@ -14,8 +14,8 @@ item slipped out, and the skill stops and says so. The whole skill must finish w
 
 A recoverable fault (:class:`skills.robot.FaultKind`: an arm link touched a fixture, the item
 dropped out of the hand, the grasp closed on nothing) does not end the execution at once: it
-clears the robot's fault, backs the arm out through the key poses it had reached, in reverse
-(the way it came, which was free), and then fails with the fault in its reason and
+clears the robot's fault, backs the arm out (straight up to the height it came in at, then
+back through the high key poses it had reached, in reverse: the way it came), and then fails with the fault in its reason and
 :attr:`ExecutionRecord.fault`, so the tree's retry and fallbacks take over from a safe pose.
 An unrecoverable fault, or one during the back-out, fails at once and leaves the fault set
 (the tree's fault guard then stops the run for the operator).
@@ -61,6 +61,7 @@ SETTLE_MAX_S = 3.0  # stop waiting after this long (the verification then measur
 BACK_OUT_SPEED_M_S = 0.1  # backing out of a fault: slow, through the reached key poses in reverse
 BACK_OUT_POSE_TIMEOUT_S = 3.0  # per pose (robot time); a pose not reached in time is passed
 BACK_OUT_TIMEOUT_S = 12.0  # the whole back-out (robot time), beyond the skill's T_skl
+BACK_OUT_HEIGHT_TOLERANCE_M = 0.01  # reached poses this close below the highest count as at its height
 
 
 class ExecutionState(enum.Enum):
@@ -321,10 +322,10 @@ class SkillExecution:
         gripper = GripperCommand.OPEN if kind is not FaultKind.FIXTURE_CONTACT else None
         poses = tuple(
             KeyPose(
-                position_in_world_m=pose.position_in_world_m,
-                quaternion_wxyz_in_world=pose.quaternion_wxyz_in_world,
+                position_in_world_m=tuple(position),
+                quaternion_wxyz_in_world=tuple(quaternion),
                 settings=KeyPoseSettings(
-                    f"back out: {pose.label}",
+                    f"back out: {label}",
                     gripper or self._gripper_now(),
                     max_speed_m_s=BACK_OUT_SPEED_M_S,
                     tolerance_m=0.02,
@@ -334,7 +335,7 @@ class SkillExecution:
                     must_rest=False,
                 ),
             )
-            for pose in reversed(reached)
+            for label, position, quaternion in self._way_back(reached)
         )
         self._holding = False
         self._fault_reason = f"{reason} ({kind.value})"
@@ -347,6 +348,24 @@ class SkillExecution:
         self._goal_poses = poses
         self.robot.send_goal(MotionGoal(key_poses=poses, timeout_s=BACK_OUT_TIMEOUT_S))
         return self.state
+
+    def _way_back(self, reached: list[KeyPose]) -> list[tuple[str, tuple, tuple]]:
+        """(label, position, orientation) of the back-out: first straight up from where the arm
+        is to the highest reached key pose's height (the shelf and the table are open above:
+        a sideways move could drag along the wall it touched), then back through the reached
+        key poses at that height, in reverse, to where the skill started."""
+        if not reached:
+            return []
+        state = self.robot.state()
+        top_m = max(pose.position_in_world_m[2] for pose in reached)
+        x, y, z = state.position_in_world_m
+        way = []
+        if z < top_m - BACK_OUT_HEIGHT_TOLERANCE_M:
+            way.append(("up", (x, y, top_m), tuple(state.quaternion_wxyz_in_world)))
+        for pose in reversed(reached):
+            if pose.position_in_world_m[2] >= top_m - BACK_OUT_HEIGHT_TOLERANCE_M:
+                way.append((pose.label, pose.position_in_world_m, pose.quaternion_wxyz_in_world))
+        return way
 
     def _gripper_now(self) -> GripperCommand:
         """The gripper command of the last key pose sent (what the gripper does now)."""

@@ -98,9 +98,10 @@ class FourPosePrimitive:
     labels = ("above", "down", "push", "lift")
 
     def motion_goal(self, context, parameters, names, *, timeout_s, stop=None, first=None) -> MotionGoal:
+        heights = (1.2, 1.0, 1.0, 1.2)  # above, down into the shelf, push, lift out
         poses = tuple(
-            KeyPose((0.1 * i, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), KeyPoseSettings(label, GripperCommand.CLOSE))
-            for i, label in enumerate(self.labels)
+            KeyPose((0.1 * i, 0.0, z), (1.0, 0.0, 0.0, 0.0), KeyPoseSettings(label, GripperCommand.CLOSE))
+            for i, (label, z) in enumerate(zip(self.labels, heights, strict=True))
         )
         return MotionGoal(poses, timeout_s)
 
@@ -126,9 +127,9 @@ def test_a_recoverable_fault_backs_out_the_way_it_came_and_fails_the_attempt():
     execution = _execute(robot)
     assert execution.state is ExecutionState.FAILED
     assert robot.cleared == 1 and robot.fault is None
-    back_out = robot.goals[-1]
-    assert [pose.label for pose in back_out.key_poses] == ["back out: down", "back out: above"]
-    assert [pose.position_in_world_m[0] for pose in back_out.key_poses] == [0.1, 0.0]
+    back_out = robot.goals[-1]  # the arm stopped at (0, 0, 1.0), inside: straight up, then back to "above"
+    assert [pose.label for pose in back_out.key_poses] == ["back out: up", "back out: above"]
+    assert [pose.position_in_world_m for pose in back_out.key_poses] == [(0.0, 0.0, 1.2), (0.0, 0.0, 1.2)]
     assert all(pose.gripper is GripperCommand.CLOSE for pose in back_out.key_poses)  # keeps what it holds
     assert execution.record.fault is FaultKind.FIXTURE_CONTACT and execution.record.backed_out is True
     assert (

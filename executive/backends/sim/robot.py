@@ -36,7 +36,7 @@ FINGER_REST_SPEED_RAD_S = 0.05  # finger joints count as stopped below this spee
 FINGER_REST_STEPS = 3  # ... for this many control steps
 POSTURE_KP = 120.0  # joint PD gains of posture goals (per unit inertia-free torque)
 POSTURE_KD = 25.0
-CLEAR_FAULT_GRACE_S = 1.0  # robot time after clear_fault during which contacts are not faults
+CLEAR_FAULT_GRACE_S = 2.0  # robot time after clear_fault during which contacts are not faults
 
 
 def _quat_to_rotation(quaternion_wxyz) -> Rotation:
