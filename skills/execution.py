@@ -5,9 +5,7 @@ sends it), then ``tick()`` once per behavior-tree tick until it returns a termin
 ``cancel()`` at any time cancels the robot's goal. Each tick polls the robot once.
 
 Phases: a joint-space posture reset (redundant OSC drifts between primitives; the next one
-then starts elbow-flipped), a rise straight up to the first key pose's height where that is
-higher (not a key pose: the way over then passes above tall objects standing out of the
-shelf), then the primitive's key poses. Transport runs its key poses in
+then starts elbow-flipped), then the primitive's key poses. Transport runs its key poses in
 two goals: after the grasp it checks the fingers really hold the item, measures how the item
 hangs in the hand, and regenerates the rest with the same key-pose function. While it holds
 the item it watches the finger gap: fingers that close past the item's thickness mean the
@@ -15,8 +13,8 @@ item slipped out, and the skill stops and says so. The whole skill must finish w
 ``timeout_s`` (the paper's T_skl).
 
 A recoverable fault (:class:`skills.robot.FaultKind`: an arm link touched a fixture, the item
-dropped out of the hand, the grasp closed on nothing), and a key pose not reached, do not end
-the execution at once: it clears the robot's fault (where there is one), backs the arm out (straight up to the height it came in at, then
+dropped out of the hand, the grasp closed on nothing) does not end the execution at once: it
+clears the robot's fault, backs the arm out (straight up to the height it came in at, then
 back through the high key poses it had reached, in reverse: the way it came), and then fails with the fault in its reason and
 :attr:`ExecutionRecord.fault`, so the tree's retry and fallbacks take over from a safe pose.
 An unrecoverable fault, or one during the back-out, fails at once and leaves the fault set
@@ -60,8 +58,6 @@ SETTLE_STEP_S = 0.25  # robot time between two looks while the scene settles
 SETTLE_TOLERANCE_M = 0.002  # ... settled once no object moved more than this between looks
 SETTLE_TOLERANCE_DEG = 1.0  # ... nor turned more than this
 SETTLE_MAX_S = 3.0  # stop waiting after this long (the verification then measures what it finds)
-TRANSIT_MIN_RISE_M = 0.02  # a first key pose this much above the grip site after the reset: rise first
-TRANSIT_TIMEOUT_S = 3.0  # robot time for the rise
 BACK_OUT_SPEED_M_S = 0.1  # backing out of a fault: slow, through the reached key poses in reverse
 BACK_OUT_POSE_TIMEOUT_S = 3.0  # per pose (robot time); a pose not reached in time is passed
 BACK_OUT_TIMEOUT_S = 12.0  # the whole back-out (robot time), beyond the skill's T_skl
@@ -91,8 +87,7 @@ class ExecutionRecord:
         settled: Whether it settled within :data:`SETTLE_MAX_S` (None without settling).
         fault: The recoverable fault it backed out of, or an unrecoverable one it stopped on
             (None without a fault).
-        backed_out: Whether the back-out after a recoverable fault or a key pose not reached ended
-            without a new fault (None without a back-out).
+        backed_out: Whether the back-out after a recoverable fault ended without a new fault.
     """
 
     key_poses: list[KeyPose] = field(default_factory=list)
@@ -219,13 +214,6 @@ class SkillExecution:
                 if kind.recoverable:
                     return self._back_out(kind, reason, status.key_pose_index)
                 self.record.fault = kind
-                return self._finish(ExecutionState.FAILED, reason)
-            if self._phase in (
-                "key poses",
-                "grasp",
-                "transport",
-            ):  # a pose not reached: leave the way it came
-                return self._back_out(None, reason, status.key_pose_index)
             return self._finish(ExecutionState.FAILED, reason)
         self._path.extend(self._goal_poses)
         return self._next_phase()
@@ -255,37 +243,6 @@ class SkillExecution:
         self._goal_poses = goal.key_poses if isinstance(goal, MotionGoal) else ()
         self.robot.send_goal(goal)
 
-    def _send_transit(self) -> bool:
-        """After the posture reset: rises straight up to the first key pose's height where that
-        lies above the grip site, so the way over to it stays above what stands in the shelf
-        (a straight line from the home pose runs into tall objects that stand out of its
-        front). Not a key pose: nothing is recorded. Returns whether it was sent."""
-        first = self.primitive.motion_goal(
-            self.context, self.parameters, self.space.names, timeout_s=self._remaining_s(), stop=1
-        ).key_poses[0]
-        x, y, z = self.robot.state().position_in_world_m
-        if first.position_in_world_m[2] - z <= TRANSIT_MIN_RISE_M:
-            return False
-        rise = KeyPose(
-            position_in_world_m=(x, y, first.position_in_world_m[2]),
-            quaternion_wxyz_in_world=first.quaternion_wxyz_in_world,
-            settings=KeyPoseSettings(
-                "transit: up",
-                first.gripper,
-                max_speed_m_s=first.settings.max_speed_m_s,
-                tolerance_m=0.02,
-                tolerance_rad=0.1,
-                timeout_s=TRANSIT_TIMEOUT_S,
-                required=False,
-                must_rest=False,
-            ),
-        )
-        self._phase = "transit"
-        self._offset_s = self.robot.state().time_s - self._started_s
-        self._goal_poses = ()  # free space: nothing on the way back to retrace
-        self.robot.send_goal(MotionGoal(key_poses=(rise,), timeout_s=TRANSIT_TIMEOUT_S))
-        return True
-
     def _send_key_poses(self) -> None:
         split = getattr(self.primitive, "phase_2_first_pose", None)
         goal = self.primitive.motion_goal(
@@ -296,10 +253,6 @@ class SkillExecution:
     def _next_phase(self) -> ExecutionState:
         split = getattr(self.primitive, "phase_2_first_pose", None)
         if self._phase == "posture":
-            if not self._send_transit():
-                self._send_key_poses()
-            return self.state
-        if self._phase == "transit":
             self._send_key_poses()
             return self.state
         if self._phase == "grasp" and split is not None:
@@ -352,13 +305,12 @@ class SkillExecution:
         self._send("transport", goal)
         return self.state
 
-    def _back_out(self, kind: FaultKind | None, reason: str, failed_index: int | None) -> ExecutionState:
-        """Clears a recoverable fault (``kind``; None for a key pose not reached, no fault) and
-        sends the arm back the way it came (:meth:`_way_back`). ``failed_index``: the current
-        goal's key pose it failed on (the poses before it were reached); None when the whole
-        current goal was done."""
+    def _back_out(self, kind: FaultKind, reason: str, failed_index: int | None) -> ExecutionState:
+        """Clears a recoverable fault and sends the arm back through the key poses it reached,
+        in reverse. ``failed_index``: the current goal's key pose it failed on (the poses
+        before it were reached); None when the whole current goal was done."""
         self.record.fault = kind
-        if kind is not None and self.robot.state().fault is not None:
+        if self.robot.state().fault is not None:
             self.robot.clear_fault()
             if self.robot.state().fault is not None:  # it did not clear: nothing more to try
                 return self._finish(
@@ -386,7 +338,7 @@ class SkillExecution:
             for label, position, quaternion in self._way_back(reached)
         )
         self._holding = False
-        self._fault_reason = reason if kind is None else f"{reason} ({kind.value})"
+        self._fault_reason = f"{reason} ({kind.value})"
         if not poses:
             self.record.backed_out = True
             return self._finish(

@@ -90,14 +90,13 @@ class Sweep(Primitive):
     item_goal = "keep"  # the item stays on the table
     stands_shelf_objects_up = True
     specs = (
-        KeyPoseSettings(  # a via point over the shelf: near the arm's reach in wide shelves
+        KeyPoseSettings(
             "above",
             GripperCommand.CLOSE,
             max_speed_m_s=0.35,
             timeout_s=4.0,
             tolerance_m=0.015,
             must_rest=False,
-            required=False,
         ),
         KeyPoseSettings("enter", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=2.5, required=False),
         press("sweep", GripperCommand.CLOSE, max_speed_m_s=0.08, gain=1.2, timeout_s=3.0),
@@ -151,17 +150,17 @@ class Sweep(Primitive):
 
     def scene_limits(self, context: SkillContext) -> dict[str, tuple[float, float]]:
         """The start lies in the free space, at least ``SWEEP_MIN_START_CLEARANCE_M`` beyond
-        the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall (a free space too narrow
-        for both: ``SWEEP_MIN_START_CLEARANCE_M`` beside the objects, as the heuristic starts
-        there, but never closer to the wall than the closed fingers' half thickness); the slide
-        stops with the closed fingers short of the lean wall's inner face."""
+        the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall; the slide stops with
+        the closed fingers short of the lean wall's inner face."""
         s = float(context.lean_sign)
         half = float(context.shelf_width_m) / 2
         # u: shelf-frame y times the lean sign, so the lean wall is at -half, the free wall at +half.
         low_u = s * float(context.free_start_m) + SWEEP_MIN_START_CLEARANCE_M
         high_u = half - SWEEP_WRIST_ROOM_M
-        if low_u > high_u:  # a free space too narrow for both: beside the objects, short of the wall
-            low_u = high_u = min(low_u, half - GRIPPER_HALF_THICKNESS_M)
+        if low_u > high_u:  # a free space too narrow: as far from both as the walls allow
+            low_u = high_u = min(
+                max((low_u + high_u) / 2, -half + GRIPPER_HALF_THICKNESS_M), half - GRIPPER_HALF_THICKNESS_M
+            )
         start = (low_u, high_u) if s > 0 else (-high_u, -low_u)
         longest_slide = high_u - (-half + GRIPPER_HALF_THICKNESS_M)
         return {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}

@@ -38,7 +38,7 @@ class FaultingRobot:
 
     home_posture_rad = (0.0,) * 7
 
-    def __init__(self, fault_at: int, kind: FaultKind | None, fault_again: bool = False):
+    def __init__(self, fault_at: int, kind: FaultKind, fault_again: bool = False):
         self.fault_at, self.kind, self.fault_again = fault_at, kind, fault_again
         self.fault: str | None = None
         self.fault_kind: str | None = None
@@ -61,24 +61,14 @@ class FaultingRobot:
             return self._status
         self.time_s += 0.05
         goal = self.goals[-1]
-        if not isinstance(goal, MotionGoal):  # a posture reset: done at once
-            self._status = GoalStatus(self._status.goal_id, GoalState.SUCCEEDED, 0, 0.0)
-            return self._status
-        motions = [
-            g
-            for g in self.goals
-            if isinstance(g, MotionGoal) and not g.key_poses[0].label.startswith("transit")
-        ]
-        faults_here = (len(motions) == 1 and goal is motions[0] and self._index == self.fault_at) or (
-            len(motions) == 2 and goal is motions[1] and self.fault_again and self._index == 0
+        faults_here = (len(self.goals) == 1 and self._index == self.fault_at) or (
+            len(self.goals) == 2 and self.fault_again and self._index == 0
         )
         if faults_here:
-            if self.kind is None:  # a key pose not reached: no fault
-                reason = f"key pose '{goal.key_poses[self._index].label}' not reached within 3 s"
-            else:
-                self.fault, self.fault_kind = "arm link 4 hit shelf_wall_left", self.kind.value
-                reason = self.fault
-            self._status = GoalStatus(self._status.goal_id, GoalState.FAILED, self._index, 0.0, reason=reason)
+            self.fault, self.fault_kind = "arm link 4 hit shelf_wall_left", self.kind.value
+            self._status = GoalStatus(
+                self._status.goal_id, GoalState.FAILED, self._index, 0.0, reason=self.fault
+            )
             return self._status
         self._index += 1
         if self._index == len(goal.key_poses):
@@ -116,7 +106,7 @@ class FourPosePrimitive:
         return MotionGoal(poses, timeout_s)
 
 
-def _execute(robot, reset_posture: bool = False) -> SkillExecution:
+def _execute(robot) -> SkillExecution:
     execution = SkillExecution(
         robot,
         FourPosePrimitive(),
@@ -125,7 +115,7 @@ def _execute(robot, reset_posture: bool = False) -> SkillExecution:
         perceive=lambda: None,
         context_of=lambda scene: None,
         timeout_s=30.0,
-        reset_posture=reset_posture,
+        reset_posture=False,
         settle=False,
     )
     execution.run_to_end()
@@ -185,26 +175,3 @@ def test_the_guard_leaves_a_recoverable_fault_one_tick_to_the_skill():
     assert tree.root.status == Status.FAILURE
     storage = py_trees.blackboard.Blackboard.storage
     assert storage[keys.STOP_REASON.path] == "robot fault: arm link 4 hit shelf_wall_left"
-
-
-def test_a_key_pose_not_reached_backs_out_too_without_a_fault():
-    robot = FaultingRobot(fault_at=2, kind=None)
-    execution = _execute(robot)
-    assert execution.state is ExecutionState.FAILED and robot.cleared == 0
-    assert [pose.label for pose in robot.goals[-1].key_poses] == ["back out: up", "back out: above"]
-    assert execution.record.fault is None and execution.record.backed_out is True
-    assert "not reached" in execution.record.reason and "backed out" in execution.record.reason
-
-
-def test_after_the_posture_reset_the_arm_rises_before_it_goes_over():
-    """The grip site at 1.0 m, the first key pose at 1.2 m: straight up first, then the key poses."""
-    robot = FaultingRobot(fault_at=99, kind=None)  # never fails
-    execution = _execute(robot, reset_posture=True)
-    assert execution.state is ExecutionState.SUCCEEDED
-    posture, transit, key_poses = robot.goals
-    assert [pose.label for pose in transit.key_poses] == ["transit: up"]
-    assert transit.key_poses[0].position_in_world_m == (0.0, 0.0, 1.2)  # above where the arm is
-    assert [pose.label for pose in key_poses.key_poses] == list(FourPosePrimitive.labels)
-    assert [pose.label for pose in execution.record.key_poses] == list(
-        FourPosePrimitive.labels
-    )  # not recorded
