@@ -20,8 +20,8 @@ margin, no second opinion, no ensemble); ``heuristic`` uses the hand-written rul
 one whose *real* outcome costs least (an upper bound on what better prediction could buy).
 The model-free baselines of Table 2 (``sac``, ``ppo``, ``param_ppo``, :data:`RL_METHODS`)
 are trained policies (``executive rl train``, one per cell) evaluated with their
-deterministic action on the same seeds by :func:`executive.rl.evaluation.evaluate`, whose
-final goal and metrics are this module's (:mod:`executive.rl.final_goal`).
+deterministic action on the same seeds by :mod:`executive.rl.table2` into this module's
+:class:`TrialResult` rows, against the same final goal (:mod:`executive.rl.final_goal`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -243,15 +242,6 @@ _DECISION_OF_SOURCE = {
 }
 
 
-class PolicyError(Exception):
-    """A model-free baseline has no usable trained policy for a cell."""
-
-
-def policy_folder(policies_dir: Path, cell: LoadedCell, method: str) -> Path:
-    """Where ``method``'s trained policy for ``cell`` lives: ``POLICIES/CELL_ID/METHOD``."""
-    return Path(policies_dir) / cell.config.cell_id / method
-
-
 def run_control(
     cells: list[LoadedCell],
     methods: list[str],
@@ -262,18 +252,14 @@ def run_control(
     oracle_candidates: int = ORACLE_CANDIDATES,
     prior: str | None = None,
     pool=None,
-    policies_dir: Path | None = None,
     progress=print,
 ) -> list[TrialResult]:
     """Runs every (cell, method, seed) chain; see the module docstring.
 
     ``prior`` (``heuristic`` or ``none``) overrides each cell's planner prior. ``pool``: a
     :class:`models.planning.rollout_pool.RolloutPool` that scores the planned methods'
-    candidates (the caller owns it; the same plans, faster). ``policies_dir``: where the RL
-    methods' policies are (:func:`policy_folder`).
-
-    Raises:
-        PolicyError: An RL method without a trained policy for a cell (or one that does not fit it).
+    candidates (the caller owns it; the same plans, faster). The RL methods are not run here
+    (:func:`executive.rl.table2.policy_trials`, a layer above the cell).
     """
     from executive.cell.run import RunOptions, run_tree_trials
 
@@ -281,11 +267,6 @@ def run_control(
     for cell in cells:
         chain = skills_override or tuple(step.skill for step in cell.config.skills)
         for method in methods:
-            if method in RL_METHODS:
-                results += _policy_trials(
-                    cell, method, seeds_per_cell[cell.config.cell_id], policies_dir, progress
-                )
-                continue
             trials = _MethodTrials(
                 _method_cell(cell, method, chain, prior), method, oracle_candidates, progress
             )
@@ -300,47 +281,6 @@ def run_control(
             )
             run_tree_trials(trials.cell, seeds_per_cell[cell.config.cell_id], options)
             results += trials.results
-    return results
-
-
-def _policy_trials(
-    cell: LoadedCell, method: str, seeds: list[int], policies_dir, progress
-) -> list[TrialResult]:
-    """The trials of a trained model-free policy (:mod:`executive.rl.evaluation`)."""
-    from executive.rl.evaluation import evaluate, load_policy
-    from executive.rl.seeds import SeedError
-    from executive.rl.training import TrainingError
-
-    folder = policy_folder(policies_dir or Path("models/policies"), cell, method)
-    try:
-        policy = load_policy(folder)
-        if policy.provenance.get("method") != method:
-            raise PolicyError(f"{folder} holds a {policy.provenance.get('method')!r} policy, not {method!r}")
-        episodes = evaluate(policy, cell.path, seeds, progress=lambda line: None)
-    except (TrainingError, SeedError) as error:
-        raise PolicyError(
-            f"{method}: {error} (train one: executive rl train --method {method} --cell {cell.path} --out {folder})"
-        ) from None
-    results = []
-    for episode in episodes:
-        trial = TrialResult(
-            cell.config.cell_id,
-            method,
-            episode.seed,
-            episode.success,
-            episode.item_stowed,
-            episode.mse_mm2,
-            episode.emd_mm,
-            episode.cd_mm,
-            statuses=dict(episode.skills),
-            decisions={skill: method for skill in episode.skills},
-        )
-        results.append(trial)
-        progress(
-            f"{trial.cell} {method} seed {trial.seed}: "
-            f"{'SUCCESS' if trial.success else ('item stowed' if trial.item_stowed else 'failed')} "
-            f"MSE {trial.mse_mm2:.0f} mm^2, {episode.env_steps} env steps {trial.statuses}"
-        )
     return results
 
 

@@ -104,13 +104,13 @@ def _bench(args: argparse.Namespace) -> int:
     from executive.cell.control_benchmark import (
         METHODS,
         RL_METHODS,
-        PolicyError,
         markdown,
         run_control,
         summarise,
         table2_markdown,
     )
     from executive.cell.open import UnsupportedCellError
+    from executive.rl.table2 import PolicyError  # no rl extra needed: evaluation is imported on use
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
@@ -168,6 +168,18 @@ def _bench(args: argparse.Namespace) -> int:
         for method in methods:
             trials = args.oracle_trials if method == "oracle" and args.oracle_trials else args.trials
             seeds = {cell.config.cell_id: list(range(args.seed, args.seed + trials)) for cell in cells}
+            if method in RL_METHODS:
+                from executive.rl.table2 import policy_trials
+
+                for cell in cells:
+                    results += policy_trials(
+                        cell,
+                        method,
+                        seeds[cell.config.cell_id],
+                        args.policies,
+                        progress=lambda line: print(line, flush=True),
+                    )
+                continue
             results += run_control(
                 cells,
                 [method],
@@ -177,7 +189,6 @@ def _bench(args: argparse.Namespace) -> int:
                 oracle_candidates=args.oracle_candidates,
                 prior=None if args.prior == "cell" else args.prior,
                 pool=pool,
-                policies_dir=args.policies,
                 progress=lambda line: print(line, flush=True),
             )
     except (UnsupportedCellError, PolicyError) as error:
