@@ -843,7 +843,9 @@ def main(argv: list[str] | None = None) -> int:
         "commit": _commit(),
         "finished_at": datetime.now(UTC).isoformat(timespec="seconds"),
     }
-    (args.out / "generalize.json").write_text(json.dumps(payload, indent=2) + "\n")
+    from executive.cell.report import write_json_atomically  # the project's atomic writer
+
+    write_json_atomically(args.out / "generalize.json", payload)  # a reader never sees half a file
     missing = [trial.name for trial in finished if trial.report is None]
     if missing:
         print(f"trials without a report (see OUT/logs): {missing}", file=sys.stderr)
