@@ -47,19 +47,18 @@ class Method:
     hyperparameters: dict[str, Any] = field(default_factory=dict)
 
 
-# NB: budgets (docs/rl.md, Budgets), in environment steps, the same on any machine. SAC
-# 200,000 control steps (213 episodes of 940), PPO 600,000 (638 episodes), param_ppo 3,000
-# primitive executions (at most 1,000 episodes). Measured on this 2-core machine at a load
-# of about 8 (other simulator jobs beside it): SAC trained about 25 steps/s, PPO about 62
-# steps/s and param_ppo about 0.6 primitives/s, all on 2 processes; at that rate each is
-# 1.5-3 hours, and about an hour on an idle machine (at least the hour per low-level method
-# and the 2,000 primitive executions the baselines are owed).
+# NB: budgets (docs/rl.md, Budgets), in environment steps, the same on any machine: SAC
+# 100,000 control steps (106 episodes of 940), PPO 200,000 (213 episodes), param_ppo 2,000
+# primitive executions (at most 667 episodes of 3; PPO rounds up to whole updates, 2,016 with
+# 2 environments). Each is at least an hour of CPU on this 2-core machine (measured on 2
+# processes: SAC 0.041, PPO 0.021 CPU seconds per control step; param_ppo about 3 CPU
+# seconds per primitive), and the three with their learning-rate sweeps fit one working day.
 METHODS: dict[str, Method] = {
     "sac": Method(
         name="sac",
         algorithm="SAC",
         environment="low_level",
-        default_steps=200_000,
+        default_steps=100_000,
         checkpoint_every_steps=25_000,
         learning_rate=3e-4,
         hyperparameters={
@@ -75,7 +74,7 @@ METHODS: dict[str, Method] = {
         name="ppo",
         algorithm="PPO",
         environment="low_level",
-        default_steps=600_000,
+        default_steps=200_000,
         checkpoint_every_steps=50_000,
         learning_rate=3e-4,
         hyperparameters={
@@ -93,8 +92,8 @@ METHODS: dict[str, Method] = {
         name="param_ppo",
         algorithm="PPO",
         environment="primitive",
-        default_steps=3_000,
-        checkpoint_every_steps=300,
+        default_steps=2_000,
+        checkpoint_every_steps=288,
         learning_rate=3e-4,
         hyperparameters={
             "n_steps": 48,

@@ -8,7 +8,8 @@ observations and rewards normalised by ``VecNormalize``. The output folder::
     OUT/policy.zip          the latest policy (stable-baselines3's zip: weights, optimiser, settings)
     OUT/vecnormalize.pkl    the normaliser's running statistics (evaluation needs them)
     OUT/replay_buffer.pkl   SAC only: the replay buffer, for --resume
-    OUT/provenance.json     command, commit, environment steps, wall time, seeds, settings
+    OUT/provenance.json     command, commit, environment steps, wall time, CPU time, seeds,
+                            settings
     OUT/logs/from_step_N.monitor.csv   one row per finished episode: return r, length l,
                             wall time t and the final-state figures (final_mse_mm2,
                             final_emd_mm, final_cd_mm, success, item_stowed)
@@ -117,6 +118,25 @@ class TrainingSummary:
     out: Path
 
 
+def _process_cpu_s(pid: int) -> float:
+    """User plus system CPU seconds of a live process (Linux ``/proc``); 0 where unreadable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+
+
+def _cpu_seconds(venv: Any) -> float:
+    """CPU seconds used so far by this process and its live environment worker processes."""
+    total = time.process_time()
+    base = venv.unwrapped if venv is not None else None
+    for process in getattr(base, "processes", ()):
+        if process.pid is not None:
+            total += _process_cpu_s(process.pid)
+    return total
+
+
 def _build_environment(env_id: str, cell_path: str) -> Any:
     """One environment (in a worker process: one torch thread, as data workers use)."""
     import torch
@@ -187,6 +207,7 @@ class _Run:
         self.algorithm = getattr(sb3, method.algorithm)
         self.out = request.out
         self.started = time.perf_counter()
+        self.cpu_at_start_s = time.process_time()
         self.previous: dict[str, Any] | None = read_provenance(self.out) if request.resume else None
         self.start_step = int(self.previous["env_steps"]) if self.previous else 0
         self.learning_rate = (
@@ -207,7 +228,11 @@ class _Run:
             settings["n_steps"] = self.request.rollout_steps or settings["n_steps"]
             settings["batch_size"] = max(2, min(settings["batch_size"], settings["n_steps"] * envs))
         else:
-            settings["buffer_size"] = max(1, min(1_000_000, self.request.steps))
+            # NB: sized to the method's full budget, not this run's, so a quarter-budget sweep
+            # run resumed to the full budget is the full run (the buffer never changes size).
+            settings["buffer_size"] = max(
+                1, min(1_000_000, max(self.request.steps, self.method.default_steps))
+            )
             settings["gradient_steps"] = envs  # one gradient step per transition, as with one env
         return settings
 
@@ -267,7 +292,7 @@ class _Run:
 
     # -- saving ---------------------------------------------------------------------------
 
-    def provenance(self, env_steps: int) -> dict[str, Any]:
+    def provenance(self, env_steps: int, cpu_time_s: float) -> dict[str, Any]:
         import stable_baselines3
         import torch
 
@@ -277,6 +302,7 @@ class _Run:
             "from_step": self.start_step,
             "to_step": env_steps,
             "wall_time_s": round(time.perf_counter() - self.started, 1),
+            "cpu_time_s": round(cpu_time_s, 1),
             "envs": self.request.envs,
         }
         previous_segments = list(self.previous["segments"]) if self.previous else []
@@ -293,6 +319,9 @@ class _Run:
             "step_budget": self.request.steps,
             "wall_time_s": round(
                 sum(s["wall_time_s"] for s in previous_segments) + segment["wall_time_s"], 1
+            ),
+            "cpu_time_s": round(
+                sum(s.get("cpu_time_s", 0.0) for s in previous_segments) + segment["cpu_time_s"], 1
             ),
             "seed": self.request.seed,
             "scene_seeds": (
@@ -317,7 +346,7 @@ class _Run:
     def save(self, model: Any, venv: Any, *, snapshot: bool) -> None:
         """Writes the latest state into ``out`` (each file replaced whole), and a snapshot folder."""
         steps = int(model.num_timesteps)
-        provenance = self.provenance(steps)
+        provenance = self.provenance(steps, _cpu_seconds(venv) - self.cpu_at_start_s)
         model.save(str(self.out / f".{POLICY_FILE}.tmp.zip"))
         os.replace(self.out / f".{POLICY_FILE}.tmp.zip", self.out / POLICY_FILE)
         venv.save(str(self.out / f".{NORMALISER_FILE}.tmp"))
