@@ -1,8 +1,10 @@
-"""``executive rl train`` and ``executive rl eval``: the model-free RL baselines of Table 2.
+"""``executive rl train``, ``protocol`` and ``eval``: the model-free RL baselines of Table 2.
 
 ``train`` trains one method (sac, ppo, param_ppo) on one cell under a budget of environment
-steps, with checkpoints, logs and a provenance file (:mod:`executive.rl.training`); ``eval``
-scores a trained policy on evaluation seeds (:mod:`executive.rl.evaluation`). Both need the
+steps, with checkpoints, logs and a provenance file (:mod:`executive.rl.training`);
+``protocol`` runs the shipped policies' training, a learning-rate sweep and the best at full
+budget, and ships it (:mod:`executive.rl.protocol`); ``eval`` scores a trained policy on
+evaluation seeds (:mod:`executive.rl.evaluation`). Both need the
 optional ``rl`` extra; without it they exit 2 with one line saying how to install it.
 """
 
@@ -44,7 +46,7 @@ def _whole_number(text: str) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     rl = subparsers.add_parser(
-        "rl", help="model-free RL baselines (SAC, PPO, parameterised PPO): train, eval"
+        "rl", help="model-free RL baselines (SAC, PPO, parameterised PPO): train, protocol, eval"
     )
     commands = rl.add_subparsers(dest="rl_command", required=True, metavar="COMMAND")
 
@@ -88,6 +90,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="a progress bar (default: when stderr is a terminal)",
     )
     train.set_defaults(handler=run_train)
+
+    protocol = commands.add_parser(
+        "protocol",
+        help="the shipped policies' training: a learning-rate sweep at a quarter budget, the best at full budget",
+    )
+    protocol.add_argument("--cell", required=True, type=Path, metavar="CELL.yaml")
+    protocol.add_argument(
+        "--method",
+        action="append",
+        choices=METHOD_NAMES,
+        help="a method (repeatable; default: all of them)",
+    )
+    protocol.add_argument(
+        "--work", type=Path, default=Path("build/rl"), help="the runs' folder (default build/rl)"
+    )
+    protocol.add_argument(
+        "--ship",
+        type=Path,
+        default=Path("models/policies"),
+        help="where the chosen policies go, CELL_ID/METHOD (default models/policies)",
+    )
+    protocol.add_argument(
+        "--envs", type=positive_int, default=2, help="environment processes (default 2: one per core)"
+    )
+    protocol.set_defaults(handler=run_protocol_command)
 
     evaluate = commands.add_parser("eval", help="score a trained policy on evaluation seeds")
     evaluate.add_argument(
@@ -184,6 +211,31 @@ def run_train(args: argparse.Namespace) -> int:
         f"saved {args.out / 'policy.zip'}: {summary.env_steps} environment steps in all "
         f"({summary.segment_steps} now, {summary.segment_wall_time_s:.0f} s; {summary.wall_time_s:.0f} s in all)"
     )
+    return EXIT_SUCCESS
+
+
+def run_protocol_command(args: argparse.Namespace) -> int:
+    """``executive rl protocol``: the cell checked first (exit 2), then each method in turn."""
+    cpus = os.cpu_count() or 1
+    if args.envs > cpus:
+        return _error(f"--envs: {args.envs} environment processes on {cpus} cores; give at most {cpus}")
+    cell = _simulator_cell(args.cell)
+    if cell is None:
+        return EXIT_BAD_INPUT
+    missing = _extra_missing()
+    if missing:
+        return _error(missing)
+    from executive.backends.session import SceneError, SimulationError, UnsupportedCellError
+    from executive.rl.protocol import run_protocol
+    from executive.rl.training import TrainingError
+
+    for method in args.method or METHOD_NAMES:
+        try:
+            run_protocol(method, args.cell, cell.config.cell_id, args.work, args.ship, envs=args.envs)
+        except (TrainingError, UnsupportedCellError) as error:
+            return _error(str(error))
+        except (SceneError, SimulationError) as error:
+            return _error(f"{args.cell}: {error}")
     return EXIT_SUCCESS
 
 

@@ -96,19 +96,24 @@ def evaluate(
     cell_path: Path,
     seeds: list[int],
     progress: Callable[[str], None] = print,
+    seed_range: range = EVALUATION_SEEDS,
 ) -> list[EpisodeResult]:
     """Runs ``policy`` once per scene seed of ``seeds`` on the cell file ``cell_path``.
 
+    ``seed_range`` is where the seeds must lie: the evaluation seeds, or the validation
+    seeds a learning-rate sweep scores on (:data:`executive.rl.seeds.VALIDATION_SEEDS`).
+
     Raises:
-        SeedError: A seed outside :data:`executive.rl.seeds.EVALUATION_SEEDS`.
+        SeedError: A seed outside ``seed_range``.
         TrainingError: The policy was trained on another cell, or for other observations.
     """
     import executive.rl.registration  # noqa: F401 - the ids
     from executive.rl.envs import loaded
 
-    outside = [seed for seed in seeds if seed not in EVALUATION_SEEDS]
+    outside = [seed for seed in seeds if seed not in seed_range]
     if outside:
-        raise SeedError(f"evaluation seeds lie in {describe(EVALUATION_SEEDS)} (got {outside[0]})")
+        kind = "evaluation" if seed_range == EVALUATION_SEEDS else "these"
+        raise SeedError(f"{kind} seeds lie in {describe(seed_range)} (got {outside[0]})")
     cell = loaded(cell_path)
     trained_on = policy.provenance.get("cell_id")
     if trained_on != cell.config.cell_id:

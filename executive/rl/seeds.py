@@ -4,13 +4,18 @@ Training and evaluation never share a scene. A training run's seed (100-199) see
 policy, the optimiser and its environments: environment ``rank`` starts on scene seed
 ``seed + rank``, and every later episode's scene seed is drawn by that environment's own
 generator from :data:`DRAWN_SCENE_SEEDS` (which leaves out 0-19). Evaluation runs each
-scene seed of 0-19 once (the cell's scene seed, as ``executive run --seed``).
+scene seed of 0-19 once (the cell's scene seed, as ``executive run --seed``); a learning-rate
+sweep compares its runs on :data:`VALIDATION_SEEDS`, training-range scenes.
 """
 
 from __future__ import annotations
 
 TRAINING_SEEDS = range(100, 200)  # a training run's seed (policy, optimiser, first scenes)
 EVALUATION_SEEDS = range(0, 20)  # the scene seeds a policy is scored on
+# NB: the scenes a learning-rate sweep picks its rate on (executive.rl.protocol): within the
+# training range, so the choice never sees an evaluation scene; the protocol trains on seed 100,
+# whose environments start on scenes 100 and 101 and draw the rest from DRAWN_SCENE_SEEDS.
+VALIDATION_SEEDS = range(190, 200)
 DRAWN_SCENE_SEEDS = range(20, 2**31)  # where an unseeded reset draws its scene seed from
 
 

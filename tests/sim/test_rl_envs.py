@@ -25,6 +25,7 @@ from executive.rl.envs import (  # noqa: E402
     FINAL_INFO_KEYS,
     REWARD_UNIT_MM2,
 )
+from executive.rl.methods import METHODS  # noqa: E402
 from executive.rl.observations import ITEM_SLOT, OBJECT_SLOTS, SLOT_FEATURES  # noqa: E402
 from executive.rl.registration import LOW_LEVEL_ID, PRIMITIVE_ID  # noqa: E402
 from executive.rl.seeds import EVALUATION_SEEDS, SeedError, parse_evaluation_seeds  # noqa: E402
@@ -299,7 +300,10 @@ def test_a_low_level_run_resumes_from_its_own_checkpoint(tmp_path, method):
 
         model = SAC.load(request.out / "policy.zip", device="cpu")
         model.load_replay_buffer(request.out / "replay_buffer.pkl")
-        assert model.replay_buffer.full  # its capacity is the first run's budget: 32 transitions
+        # its capacity is the method's full budget, whatever the first run's, so a quarter-budget
+        # sweep run resumed to the full budget is the full run
+        assert model.replay_buffer.buffer_size == METHODS["sac"].default_steps
+        assert model.replay_buffer.pos == 64 // request.envs
 
 
 @pytest.mark.slow
