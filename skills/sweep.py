@@ -150,17 +150,20 @@ class Sweep(Primitive):
 
     def scene_limits(self, context: SkillContext) -> dict[str, tuple[float, float]]:
         """The start lies in the free space, at least ``SWEEP_MIN_START_CLEARANCE_M`` beyond
-        the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall; the slide stops with
-        the closed fingers short of the lean wall's inner face."""
+        the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall (where the free space is
+        narrower than both, the wall's room is kept: the start is ``SWEEP_WRIST_ROOM_M`` short of
+        the free wall); the slide stops with the closed fingers short of the lean wall's inner face."""
         s = float(context.lean_sign)
         half = float(context.shelf_width_m) / 2
         # u: shelf-frame y times the lean sign, so the lean wall is at -half, the free wall at +half.
         low_u = s * float(context.free_start_m) + SWEEP_MIN_START_CLEARANCE_M
         high_u = half - SWEEP_WRIST_ROOM_M
-        if low_u > high_u:  # a free space too narrow: as far from both as the walls allow
-            low_u = high_u = min(
-                max((low_u + high_u) / 2, -half + GRIPPER_HALF_THICKNESS_M), half - GRIPPER_HALF_THICKNESS_M
-            )
+        if low_u > high_u:  # a free space too narrow for both: the wrist's room from the wall wins
+            # NB: halfway between the two put the fingers 1.2-2.9 cm from the free wall, and in
+            # 6 of the generalisation suite's 60 cells the wrist (wider than the fingers, tipped
+            # towards that wall) hit it, a fixture contact the back-out touched again. Fingers
+            # that come down on the objects' feet push them; the wall ends the run.
+            low_u = high_u = max(high_u, -half + GRIPPER_HALF_THICKNESS_M)
         start = (low_u, high_u) if s > 0 else (-high_u, -low_u)
         longest_slide = high_u - (-half + GRIPPER_HALF_THICKNESS_M)
         return {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}

@@ -72,7 +72,7 @@ class CellSkills:
         self.steps = {step.skill: step for step in config.skills}
         self.limits = config.primitive_limits()
         self.table_edge_y_m = self.limits.table_edge_y_m
-        self.lean_sign: float | None = None  # the side the objects lean on, once decided
+        self.lean_sign: float | None = None  # the side the objects lean on, decided once per run
 
     def space(self, skill: str) -> ParameterSpace:
         """The skill's parameter space in this cell."""
@@ -82,8 +82,12 @@ class CellSkills:
 
     def context(self, scene: SceneState) -> SkillContext:
         """The decision context of ``scene``. The side the objects lean on is decided once per
-        run and kept on a tie (:func:`skills.scene.lean_sign_of`), so retries agree."""
-        self.lean_sign = lean_sign_of(scene, self.lean_sign)
+        run, from the first scene (:func:`skills.scene.lean_sign_of`), and kept: the walls do
+        not move, and a sweep pushes the objects towards the lean wall, so the free side only
+        grows. Re-read after a failed attempt, it flipped in 8 of the generalisation suite's 60
+        cells, and every such run then started its next sweep in the narrow gap by the lean wall."""
+        if self.lean_sign is None:
+            self.lean_sign = lean_sign_of(scene)
         return context_from_scene(
             scene,
             table_top_m=self.cell.config.table.top_height_m,

@@ -47,10 +47,8 @@ def test_sweep_starts_inside_the_walls_whatever_the_cells_bounds(lean_sign, widt
     if room >= SWEEP_MIN_START_CLEARANCE_M + SWEEP_WRIST_ROOM_M:
         assert starts_u[0] == pytest.approx(free_start_u + SWEEP_MIN_START_CLEARANCE_M)  # beside the objects
         assert starts_u[1] == pytest.approx(half - SWEEP_WRIST_ROOM_M)  # the wrist clears the free wall
-    else:  # too narrow for both: one start, halfway between what each side asks for
-        middle = (free_start_u + SWEEP_MIN_START_CLEARANCE_M + half - SWEEP_WRIST_ROOM_M) / 2
-        expected = min(middle, half - GRIPPER_HALF_THICKNESS_M)
-        assert starts_u == pytest.approx([expected, expected])
+    else:  # too narrow for both: one start, the wrist's room short of the free wall
+        assert starts_u == pytest.approx([half - SWEEP_WRIST_ROOM_M] * 2)
     start = heuristic_parameters("sweep", context, cell)["y_m"]
     assert low - 1e-12 <= start <= high + 1e-12
     d_low, d_high = dict((n, (lo, hi)) for n, lo, hi in narrowed.bounds)["d_m"]

@@ -67,3 +67,28 @@ def test_a_tie_keeps_the_side_decided_earlier_in_the_run():
         assert lean_sign_of(towards_negative, previous) == previous
     clear = _scene(*(_box(f"s{i}", -0.12 + 0.045 * i, 25.0) for i in range(3)))
     assert lean_sign_of(clear, previous=-1.0) == 1.0  # clear gaps still decide
+
+
+def test_a_run_keeps_the_side_it_decided_first_even_when_the_gaps_later_say_otherwise():
+    """After a failed sweep the objects can lie anywhere; the walls did not move. Re-reading the
+    side then started the next attempt in the narrow gap by the lean wall."""
+    from executive.cell.skills import CellSkills
+    from executive.config.loading import load_cell
+    from tests.cli_helpers import ROOT
+
+    item = ObjectState(
+        name="item",
+        role="item",
+        size_m=(0.2, 0.15, 0.03),
+        position_in_world_m=(0.0, -0.3, 0.815),
+        quaternion_wxyz_in_world=(1.0, 0.0, 0.0, 0.0),
+        upright_axis=2,
+    )
+    first = _scene(*(_box(f"s{i}", -0.12 + 0.045 * i, 25.0) for i in range(3)), item)
+    mirrored = _scene(*(_box(f"s{i}", 0.12 - 0.045 * i, -25.0) for i in range(3)), item)
+    assert (lean_sign_of(first), lean_sign_of(mirrored)) == (1.0, -1.0)
+    skills = CellSkills(load_cell(ROOT / "cell_configs" / "shelf_035.yaml"), robot=None, perceive=None)
+    assert float(skills.context(first).lean_sign) == 1.0
+    assert float(skills.context(mirrored).lean_sign) == 1.0
+    fresh = CellSkills(skills.cell, robot=None, perceive=None)  # the next run decides anew
+    assert float(fresh.context(mirrored).lean_sign) == -1.0
