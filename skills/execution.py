@@ -5,7 +5,9 @@ sends it), then ``tick()`` once per behavior-tree tick until it returns a termin
 ``cancel()`` at any time cancels the robot's goal. Each tick polls the robot once.
 
 Phases: a joint-space posture reset (redundant OSC drifts between primitives; the next one
-then starts elbow-flipped), then the primitive's key poses. Transport runs its key poses in
+then starts elbow-flipped), a rise straight up where the straight way to the first key pose
+would pass through a shelf object (tall objects stand out of the shelf's front, and the
+fingers ran into them), then the primitive's key poses. Transport runs its key poses in
 two goals: after the grasp it checks the fingers really hold the item, measures how the item
 hangs in the hand, and regenerates the rest with the same key-pose function. While it holds
 the item it watches the finger gap: fingers that close past the item's thickness mean the
@@ -30,6 +32,7 @@ right away it passed at 6 deg, a second later its outer object lay at 49 deg.
 from __future__ import annotations
 
 import enum
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -52,12 +55,20 @@ from skills.robot import (
 )
 from skills.scene import SceneState
 
+logger = logging.getLogger(__name__)
+
 SLIP_MARGIN_M = 0.006  # fingers closing this far past the item's thickness: it slipped out
 POSTURE_TIMEOUT_S = 4.0
 SETTLE_STEP_S = 0.25  # robot time between two looks while the scene settles
 SETTLE_TOLERANCE_M = 0.002  # ... settled once no object moved more than this between looks
 SETTLE_TOLERANCE_DEG = 1.0  # ... nor turned more than this
 SETTLE_MAX_S = 3.0  # stop waiting after this long (the verification then measures what it finds)
+TRANSIT_CLEARANCE_M = (
+    0.04  # a way this close to a shelf object's box goes over it (gripper half width + margin)
+)
+TRANSIT_MIN_RISE_M = 0.02  # ... by rising first, where the first key pose lies this much higher
+TRANSIT_TIMEOUT_S = 3.0  # robot time for the rise
+TRANSIT_SAMPLE_M = 0.01  # the way is checked at points this far apart
 BACK_OUT_SPEED_M_S = 0.1  # backing out of a fault: slow, through the reached key poses in reverse
 BACK_OUT_POSE_TIMEOUT_S = 3.0  # per pose (robot time); a pose not reached in time is passed
 BACK_OUT_TIMEOUT_S = 12.0  # the whole back-out (robot time), beyond the skill's T_skl
@@ -88,6 +99,8 @@ class ExecutionRecord:
         fault: The recoverable fault it backed out of, or an unrecoverable one it stopped on
             (None without a fault).
         backed_out: Whether the back-out after a recoverable fault ended without a new fault.
+        rose_m: How far the arm rose before going over the shelf objects (None: the straight
+            way was clear, or no posture reset).
     """
 
     key_poses: list[KeyPose] = field(default_factory=list)
@@ -99,6 +112,27 @@ class ExecutionRecord:
     settled: bool | None = None
     fault: FaultKind | None = None
     backed_out: bool | None = None
+    rose_m: float | None = None
+
+
+def way_meets_objects(
+    start_m: np.ndarray, end_m: np.ndarray, scene: SceneState, clearance_m: float = TRANSIT_CLEARANCE_M
+) -> bool:
+    """Whether the straight segment from ``start_m`` to ``end_m`` (world, m) passes within
+    ``clearance_m`` of a shelf object's box (checked every :data:`TRANSIT_SAMPLE_M`)."""
+    start_m, end_m = np.asarray(start_m, dtype=float), np.asarray(end_m, dtype=float)
+    samples = max(2, int(np.ceil(np.linalg.norm(end_m - start_m) / TRANSIT_SAMPLE_M)) + 1)
+    points = start_m + np.linspace(0.0, 1.0, samples)[:, None] * (end_m - start_m)  # (N, 3)
+    for obj in scene.objects:
+        if obj.role != "shelf":
+            continue
+        local = (
+            points - np.asarray(obj.position_in_world_m)
+        ) @ obj.rotation_in_world()  # (N, 3), object frame
+        half = np.asarray(obj.size_m) / 2 + clearance_m
+        if np.any(np.all(np.abs(local) <= half, axis=1)):
+            return True
+    return False
 
 
 def _moved(before: SceneState, after: SceneState) -> tuple[float, float]:
@@ -173,7 +207,8 @@ class SkillExecution:
     def start(self) -> None:
         """Perceives and sends the first goal. Call once, before ``tick``."""
         self._started_s = self.robot.state().time_s
-        self.context = self.context_of(self.perceive())
+        self._scene_at_start = self.perceive()
+        self.context = self.context_of(self._scene_at_start)
         if self.reset_posture:
             self._send("posture", PostureGoal(self.robot.home_posture_rad, timeout_s=POSTURE_TIMEOUT_S))
         else:
@@ -243,6 +278,41 @@ class SkillExecution:
         self._goal_poses = goal.key_poses if isinstance(goal, MotionGoal) else ()
         self.robot.send_goal(goal)
 
+    def _send_transit(self) -> bool:
+        """After the posture reset: where the straight way to the first key pose passes
+        through a shelf object (:func:`way_meets_objects`), rises straight up to that pose's
+        height first (not a key pose: nothing is recorded, nothing retraced on a back-out).
+        Returns whether it was sent."""
+        first = self.primitive.motion_goal(
+            self.context, self.parameters, self.space.names, timeout_s=self._remaining_s(), stop=1
+        ).key_poses[0]
+        here = np.asarray(self.robot.state().position_in_world_m, dtype=float)
+        target = np.asarray(first.position_in_world_m, dtype=float)
+        rise_m = float(target[2] - here[2])
+        if rise_m <= TRANSIT_MIN_RISE_M or not way_meets_objects(here, target, self._scene_at_start):
+            return False
+        self.record.rose_m = rise_m
+        logger.info("the way to '%s' meets a shelf object: rising %.0f mm first", first.label, rise_m * 1000)
+        up = KeyPose(
+            position_in_world_m=(float(here[0]), float(here[1]), float(target[2])),
+            quaternion_wxyz_in_world=first.quaternion_wxyz_in_world,
+            settings=KeyPoseSettings(
+                "transit: up",
+                first.gripper,
+                max_speed_m_s=first.settings.max_speed_m_s,
+                tolerance_m=0.02,
+                tolerance_rad=0.1,
+                timeout_s=TRANSIT_TIMEOUT_S,
+                required=False,
+                must_rest=False,
+            ),
+        )
+        self._phase = "transit"
+        self._offset_s = self.robot.state().time_s - self._started_s
+        self._goal_poses = ()
+        self.robot.send_goal(MotionGoal(key_poses=(up,), timeout_s=TRANSIT_TIMEOUT_S))
+        return True
+
     def _send_key_poses(self) -> None:
         split = getattr(self.primitive, "phase_2_first_pose", None)
         goal = self.primitive.motion_goal(
@@ -253,6 +323,10 @@ class SkillExecution:
     def _next_phase(self) -> ExecutionState:
         split = getattr(self.primitive, "phase_2_first_pose", None)
         if self._phase == "posture":
+            if not self._send_transit():
+                self._send_key_poses()
+            return self.state
+        if self._phase == "transit":
             self._send_key_poses()
             return self.state
         if self._phase == "grasp" and split is not None:

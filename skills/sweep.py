@@ -56,6 +56,15 @@ SWEEP_TILT_DEG = 5.0
 # the last object past upright on 3 of 10 seeds (shelf_035 seeds 0-9, benchmarks/README.md).
 SWEEP_OVERTRAVEL_M = -0.01
 GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction
+# The wrist (the Kinova's bracelet with its camera bump, which faces the free wall) is wider
+# than the fingers: at the sweep's 5 deg tilt it reaches 88 mm from the grip site towards the
+# free wall, and its lowest point is 137 mm above the grip site (measured in the simulator).
+# At the heuristic's 5 cm sweeping height it then passes 7 mm above 18 cm walls: a start
+# nearer the free wall than its reach hit the wall's top edge. Such a start sweeps higher,
+# so the wrist clears the walls by WRIST_WALL_CLEARANCE_M.
+WRIST_REACH_M = 0.09
+WRIST_BOTTOM_ABOVE_GRIP_M = 0.137
+WRIST_WALL_CLEARANCE_M = 0.02
 
 
 @functools.cache
@@ -138,12 +147,15 @@ class Sweep(Primitive):
         room = s * (float(context.free_end_m) - float(context.free_start_m))
         clearance = min(SWEEP_START_CLEARANCE_M, max(SWEEP_MIN_START_CLEARANCE_M, room - SWEEP_WRIST_ROOM_M))
         start = float(context.free_start_m) + s * clearance
+        height = SWEEP_HEIGHT_M
+        if float(context.shelf_width_m) / 2 - s * start < WRIST_REACH_M:
+            height = max(height, _wrist_clear_height_m(context))
         wall = -s * float(context.shelf_width_m) / 2
         upright_edge = wall + s * float(context.stack_thickness_m)
         target = upright_edge + s * (GRIPPER_HALF_THICKNESS_M - SWEEP_OVERTRAVEL_M)
         return {
             "y_m": start,
-            "h_m": SWEEP_HEIGHT_M,
+            "h_m": height,
             "d_m": max(0.0, s * (start - target)),
             "theta_deg": SWEEP_TILT_DEG,
         }
@@ -152,7 +164,9 @@ class Sweep(Primitive):
         """The start lies in the free space, at least ``SWEEP_MIN_START_CLEARANCE_M`` beyond
         the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall (where the free space is
         narrower than both, the wall's room is kept: the start is ``SWEEP_WRIST_ROOM_M`` short of
-        the free wall); the slide stops with the closed fingers short of the lean wall's inner face."""
+        the free wall); the slide stops with the closed fingers short of the lean wall's inner face. Where even the start nearest the
+        objects lies within the wrist's reach of the free wall, the sweep runs high enough for
+        the wrist to clear the walls (``WRIST_REACH_M``)."""
         s = float(context.lean_sign)
         half = float(context.shelf_width_m) / 2
         # u: shelf-frame y times the lean sign, so the lean wall is at -half, the free wall at +half.
@@ -166,7 +180,10 @@ class Sweep(Primitive):
             low_u = high_u = max(high_u, -half + GRIPPER_HALF_THICKNESS_M)
         start = (low_u, high_u) if s > 0 else (-high_u, -low_u)
         longest_slide = high_u - (-half + GRIPPER_HALF_THICKNESS_M)
-        return {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}
+        limits = {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}
+        if half - low_u < WRIST_REACH_M:  # every start puts the wrist over the free wall
+            limits["h_m"] = (_wrist_clear_height_m(context), float("inf"))
+        return limits
 
     def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
         """Mean shelf-object tilt before and after, the worst after, and whether every shelf
@@ -199,3 +216,11 @@ class Sweep(Primitive):
             f"worst {checks['worst_tilt_deg']:.1f} (max {limits.max_tilt_deg:g})"
             + (f": {', '.join(problems)}" if problems else "")
         )
+
+
+def _wrist_clear_height_m(context: SkillContext) -> float:
+    """The sweeping height (grip site above the board) at which the wrist clears the walls'
+    top by ``WRIST_WALL_CLEARANCE_M``; ``SWEEP_HEIGHT_M`` where the walls are unknown."""
+    if context.walls_top_m is None:
+        return SWEEP_HEIGHT_M
+    return float(context.walls_top_m) - WRIST_BOTTOM_ABOVE_GRIP_M + WRIST_WALL_CLEARANCE_M

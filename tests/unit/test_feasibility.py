@@ -121,3 +121,57 @@ def test_a_candidate_entering_a_wall_is_rejected():
     assert float(penalty[0]) == 0.0
     assert float(penalty[1]) >= FIXTURE_REJECTION_M2
     assert 0.0 < float(penalty[2]) < 1.0  # an object: the soft collision term only
+
+
+def test_the_walls_top_comes_from_the_fixtures_standing_around_the_shelf():
+    from skills.context import walls_top_m
+
+    shelf = ShelfGeometry(
+        position_in_world_m=(0.0, -0.05, 0.81), yaw_rad=0.0, width_m=0.28, depth_m=0.25, inner_height_m=0.40
+    )
+
+    def fixture(name, centre_in_shelf, size_m):
+        return ObjectState(
+            name=name,
+            role="fixture",
+            size_m=size_m,
+            position_in_world_m=tuple(shelf.to_world_frame(np.array(centre_in_shelf))),
+            quaternion_wxyz_in_world=(1.0, 0.0, 0.0, 0.0),
+            upright_axis=2,
+        )
+
+    board = fixture("board", (0.125, 0.0, -0.01), (0.25, 0.28, 0.02))
+    table = fixture("table", (-0.2, 0.0, -0.035), (0.8, 0.8, 0.05))
+    wall = fixture("wall_pos_y", (0.13, 0.145, 0.09), (0.26, 0.01, 0.18))
+    scene = SceneState(objects=(), fixtures=(board, table), shelf=shelf, gripper=None, time_s=0.0)
+    assert walls_top_m(scene) is None  # the board and the table are no walls
+    scene = SceneState(objects=(), fixtures=(board, table, wall), shelf=shelf, gripper=None, time_s=0.0)
+    assert walls_top_m(scene) == pytest.approx(0.18)
+
+
+def test_a_start_within_the_wrists_reach_of_the_free_wall_sweeps_high_enough_to_clear_it():
+    from skills.sweep import SWEEP_HEIGHT_M, WRIST_BOTTOM_ABOVE_GRIP_M, WRIST_REACH_M, WRIST_WALL_CLEARANCE_M
+
+    clear_h = 0.18 - WRIST_BOTTOM_ABOVE_GRIP_M + WRIST_WALL_CLEARANCE_M
+    half = 0.14
+    for free_start_u, expect_bound in ((-0.08, False), (half - WRIST_REACH_M + 0.01, True)):
+        context = _context(
+            shelf_width_m=2 * half,
+            lean_sign=1.0,
+            free_start_m=free_start_u,
+            free_end_m=half,
+            stack_thickness_m=free_start_u + half,
+            walls_top_m=0.18,
+        )
+        narrowed = dict((n, (lo, hi)) for n, lo, hi in scene_space("sweep", context, SPACES["sweep"]).bounds)
+        heuristic = heuristic_parameters("sweep", context, SPACES["sweep"])
+        near_wall = half - heuristic["y_m"] < WRIST_REACH_M
+        assert heuristic["h_m"] == pytest.approx(clear_h if near_wall else SWEEP_HEIGHT_M)
+        if expect_bound:  # every start is within the wrist's reach: the box rises too
+            assert narrowed["h_m"][0] == pytest.approx(clear_h)
+        else:
+            assert narrowed["h_m"] == dict((n, (lo, hi)) for n, lo, hi in SPACES["sweep"].bounds)["h_m"]
+    unknown = _context(
+        shelf_width_m=2 * half, lean_sign=1.0, free_start_m=0.06, free_end_m=half, stack_thickness_m=0.2
+    )
+    assert heuristic_parameters("sweep", unknown, SPACES["sweep"])["h_m"] == pytest.approx(SWEEP_HEIGHT_M)
