@@ -63,9 +63,11 @@ SETTLE_STEP_S = 0.25  # robot time between two looks while the scene settles
 SETTLE_TOLERANCE_M = 0.002  # ... settled once no object moved more than this between looks
 SETTLE_TOLERANCE_DEG = 1.0  # ... nor turned more than this
 SETTLE_MAX_S = 3.0  # stop waiting after this long (the verification then measures what it finds)
-TRANSIT_CLEARANCE_M = (
-    0.04  # a way this close to a shelf object's box goes over it (gripper half width + margin)
-)
+# NB: a way this close to a shelf object's box goes over it: about the closed fingers' half
+# thickness. On the heuristic's first sweep the straight way clears every shelf_035 scene by
+# 75-98 mm and shelf_018's by -3 to 68 mm (2 of 20 closer than this); in the suite cells whose
+# fingers stuck short of 'above' it passed 7-14 mm inside a box.
+TRANSIT_CLEARANCE_M = 0.01
 TRANSIT_MIN_RISE_M = 0.02  # ... by rising first, where the first key pose lies this much higher
 TRANSIT_TIMEOUT_S = 3.0  # robot time for the rise
 TRANSIT_SAMPLE_M = 0.01  # the way is checked at points this far apart
