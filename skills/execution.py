@@ -10,8 +10,8 @@ would pass through a shelf object (tall objects stand out of the shelf's front, 
 fingers ran into them), then the primitive's key poses. Transport runs its key poses in
 two goals: after the grasp it checks the fingers really hold the item, measures how the item
 hangs in the hand, and regenerates the rest with the same key-pose function. While it holds
-the item it watches the finger gap: fingers that close past the item's thickness mean the
-item slipped out, and the skill stops and says so. The whole skill must finish within its
+the item it watches the finger gap: fingers that close on nothing (the robot's
+``closed_fingerpad_distance_m``) mean the item slipped out, and the skill stops and says so. The whole skill must finish within its
 ``timeout_s`` (the paper's T_skl).
 
 A recoverable fault (:class:`skills.robot.FaultKind`: an arm link touched a fixture, the item
@@ -57,7 +57,8 @@ from skills.scene import SceneState
 
 logger = logging.getLogger(__name__)
 
-SLIP_MARGIN_M = 0.006  # fingers closing this far past the item's thickness: it slipped out
+SLIP_MARGIN_M = 0.006  # fingers within this of closed on nothing (or, where that is unknown,
+# this far past the item's thickness): nothing is in the hand
 POSTURE_TIMEOUT_S = 4.0
 SETTLE_STEP_S = 0.25  # robot time between two looks while the scene settles
 SETTLE_TOLERANCE_M = 0.002  # ... settled once no object moved more than this between looks
@@ -361,10 +362,19 @@ class SkillExecution:
         self.robot.send_goal(hold_goal(self.robot.state(), self.record.key_poses[-1].gripper, SETTLE_STEP_S))
         return self.state
 
+    def _holds_nothing(self) -> bool:
+        """Whether the fingers hold nothing: closed to within ``SLIP_MARGIN_M`` of the robot's
+        closed-on-nothing distance. Where the robot does not report that, closed this far past
+        the item's thickness (a box's rule: a bottle held by its neck would read as empty)."""
+        state = self.robot.state()
+        if state.closed_fingerpad_distance_m is not None:
+            return state.fingerpad_distance_m < state.closed_fingerpad_distance_m + SLIP_MARGIN_M
+        return state.fingerpad_distance_m < float(self.context.item_size_m[2]) - SLIP_MARGIN_M
+
     def _start_phase_2(self, split: int) -> ExecutionState:
         thickness_m = float(self.context.item_size_m[2])
         gap_m = self.robot.state().fingerpad_distance_m
-        if gap_m < thickness_m - SLIP_MARGIN_M:
+        if self._holds_nothing():
             return self._back_out(
                 FaultKind.MISSED_GRASP,
                 f"grasp missed: the fingers closed to {gap_m * 1000:.0f} mm on a {thickness_m * 1000:.0f} mm item",
@@ -473,8 +483,7 @@ class SkillExecution:
     def _slipped(self, key_pose_index: int) -> bool:
         if key_pose_index >= self._release_index:
             return False
-        thickness_m = float(self.context.item_size_m[2])
-        return self.robot.state().fingerpad_distance_m < thickness_m - SLIP_MARGIN_M
+        return self._holds_nothing()
 
     def _finish(self, state: ExecutionState, reason: str | None) -> ExecutionState:
         self.state = state

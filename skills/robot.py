@@ -199,6 +199,9 @@ class RobotState:
         fault: A fault that stops all motion (collision, limit), or None.
         fault_kind: Its :class:`FaultKind` value (None without a fault; a fault without a
             kind reads as ``controller``, see :func:`fault_kind_of`).
+        closed_fingerpad_distance_m: ``fingerpad_distance_m`` of the gripper closed on
+            nothing (the pads' own thickness; None where the robot does not say): a grasp
+            that closes to about it holds nothing, whatever the item's shape.
     """
 
     position_in_world_m: tuple[float, float, float]
@@ -208,6 +211,7 @@ class RobotState:
     time_s: float
     fault: str | None = None
     fault_kind: str | None = None
+    closed_fingerpad_distance_m: float | None = None
 
 
 class Robot(Protocol):

@@ -122,6 +122,14 @@ def test_scenes_and_statuses_round_trip_exactly():
     )
     assert protocol.status_from_message(parsed.status) == status
     assert protocol.robot_state_from_message(parsed.robot).fault == "arm link hit the shelf"
+    assert (
+        protocol.robot_state_from_message(parsed.robot).closed_fingerpad_distance_m is None
+    )  # absent: unknown
+    known = RobotState(
+        (0.1, 0.2, 0.3), (1.0, 0.0, 0.0, 0.0), 0.04, (0.0,) * 7, 3.0, closed_fingerpad_distance_m=0.025
+    )
+    carried = protocol.robot_state_from_message(protocol.robot_state_to_message(known))
+    assert carried == known
 
 
 def test_every_reply_is_a_result_or_a_typed_error():

@@ -294,6 +294,7 @@ class KortexRobot:
             time_s=self._feedback_s - self._epoch_s,
             fault=self._fault,
             fault_kind=None if self._fault is None else (self._fault_kind or FaultKind.CONTROLLER).value,
+            closed_fingerpad_distance_m=fingerpad_distance_m(100.0),
         )
 
     # -- reading the arm ---------------------------------------------------------------

@@ -36,6 +36,9 @@ FINGER_REST_SPEED_RAD_S = 0.05  # finger joints count as stopped below this spee
 FINGER_REST_STEPS = 3  # ... for this many control steps
 POSTURE_KP = 120.0  # joint PD gains of posture goals (per unit inertia-free torque)
 POSTURE_KD = 25.0
+# The simulated Robotiq 2F-85 closed on nothing: its pads' centres 14.6 mm apart (measured:
+# a CLOSE hold of 2 s with an empty hand on shelf_035).
+CLOSED_FINGERPAD_DISTANCE_M = 0.0146
 CLEAR_FAULT_GRACE_S = 2.0  # robot time after clear_fault during which contacts are not faults
 
 
@@ -151,6 +154,7 @@ class SimRobot:
             time_s=self._time_s(),
             fault=self._fault,
             fault_kind=None if self._fault is None else FaultKind.FIXTURE_CONTACT.value,
+            closed_fingerpad_distance_m=CLOSED_FINGERPAD_DISTANCE_M,
         )
 
     # -- helpers for scripts and tests -------------------------------------------------

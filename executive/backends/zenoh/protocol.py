@@ -262,6 +262,8 @@ class RobotStateMessage(Message):
     # skills.robot.FaultKind's value (null without a fault; absent or null with one reads as
     # "controller", unrecoverable).
     fault_kind: FaultKindName | None = None
+    # skills.robot.RobotState.closed_fingerpad_distance_m (absent or null: unknown)
+    closed_fingerpad_distance_m: Finite | None = None
 
 
 class ObjectMessage(Message):
@@ -797,6 +799,9 @@ def robot_state_to_message(state: RobotState) -> RobotStateMessage:
         time_s=float(state.time_s),
         fault=None if state.fault is None else str(state.fault),
         fault_kind=None if state.fault is None else fault_kind_of(state.fault_kind).value,
+        closed_fingerpad_distance_m=(
+            None if state.closed_fingerpad_distance_m is None else float(state.closed_fingerpad_distance_m)
+        ),
     )
 
 
@@ -809,6 +814,7 @@ def robot_state_from_message(message: RobotStateMessage) -> RobotState:
         time_s=message.time_s,
         fault=message.fault,
         fault_kind=None if message.fault is None else fault_kind_of(message.fault_kind).value,
+        closed_fingerpad_distance_m=message.closed_fingerpad_distance_m,
     )
 
 
