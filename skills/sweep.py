@@ -59,10 +59,12 @@ GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sw
 # The wrist (the Kinova's bracelet with its camera bump, which faces the free wall) is wider
 # than the fingers: at the sweep's 5 deg tilt it reaches 88 mm from the grip site towards the
 # free wall, and its lowest point is 137 mm above the grip site (measured in the simulator).
-# At the heuristic's 5 cm sweeping height it then passes 7 mm above 18 cm walls: a start
-# nearer the free wall than its reach hit the wall's top edge. Such a start sweeps higher,
-# so the wrist clears the walls by WRIST_WALL_CLEARANCE_M.
-WRIST_REACH_M = 0.09
+# At the heuristic's 5 cm sweeping height it then passes 7 mm above 18 cm walls. Where the
+# free space is too narrow for both clearances, the start sits SWEEP_WRIST_ROOM_M from the
+# free wall and the wrist hit the wall's top edge (generalisation suite); there the sweep runs
+# high enough for the wrist to clear the walls by WRIST_WALL_CLEARANCE_M. Raising it wherever
+# a start lies within the reach (shelf_035's heuristic starts 3.9-8 cm from the wall) cost
+# shelf_035 3 of its 17 successes (20 seeds, one attempt per skill).
 WRIST_BOTTOM_ABOVE_GRIP_M = 0.137
 WRIST_WALL_CLEARANCE_M = 0.02
 
@@ -147,15 +149,12 @@ class Sweep(Primitive):
         room = s * (float(context.free_end_m) - float(context.free_start_m))
         clearance = min(SWEEP_START_CLEARANCE_M, max(SWEEP_MIN_START_CLEARANCE_M, room - SWEEP_WRIST_ROOM_M))
         start = float(context.free_start_m) + s * clearance
-        height = SWEEP_HEIGHT_M
-        if float(context.shelf_width_m) / 2 - s * start < WRIST_REACH_M:
-            height = max(height, _wrist_clear_height_m(context))
         wall = -s * float(context.shelf_width_m) / 2
         upright_edge = wall + s * float(context.stack_thickness_m)
         target = upright_edge + s * (GRIPPER_HALF_THICKNESS_M - SWEEP_OVERTRAVEL_M)
         return {
             "y_m": start,
-            "h_m": height,
+            "h_m": SWEEP_HEIGHT_M,
             "d_m": max(0.0, s * (start - target)),
             "theta_deg": SWEEP_TILT_DEG,
         }
@@ -164,15 +163,15 @@ class Sweep(Primitive):
         """The start lies in the free space, at least ``SWEEP_MIN_START_CLEARANCE_M`` beyond
         the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall (where the free space is
         narrower than both, the wall's room is kept: the start is ``SWEEP_WRIST_ROOM_M`` short of
-        the free wall); the slide stops with the closed fingers short of the lean wall's inner face. Where even the start nearest the
-        objects lies within the wrist's reach of the free wall, the sweep runs high enough for
-        the wrist to clear the walls (``WRIST_REACH_M``)."""
+        the free wall); the slide stops with the closed fingers short of the lean wall's inner face. Where the free space is that narrow,
+        the sweep runs high enough for the wrist to clear the walls' top."""
         s = float(context.lean_sign)
         half = float(context.shelf_width_m) / 2
         # u: shelf-frame y times the lean sign, so the lean wall is at -half, the free wall at +half.
         low_u = s * float(context.free_start_m) + SWEEP_MIN_START_CLEARANCE_M
         high_u = half - SWEEP_WRIST_ROOM_M
-        if low_u > high_u:  # a free space too narrow for both: the wrist's room from the wall wins
+        tight = low_u > high_u
+        if tight:  # a free space too narrow for both: the wrist's room from the wall wins
             # NB: halfway between the two put the fingers 1.2-2.9 cm from the free wall, and in
             # 6 of the generalisation suite's 60 cells the wrist (wider than the fingers, tipped
             # towards that wall) hit it, a fixture contact the back-out touched again. Fingers
@@ -181,7 +180,7 @@ class Sweep(Primitive):
         start = (low_u, high_u) if s > 0 else (-high_u, -low_u)
         longest_slide = high_u - (-half + GRIPPER_HALF_THICKNESS_M)
         limits = {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}
-        if half - low_u < WRIST_REACH_M:  # every start puts the wrist over the free wall
+        if tight:  # the start as near the free wall as it may be, and the wrist over it
             limits["h_m"] = (_wrist_clear_height_m(context), float("inf"))
         return limits
 

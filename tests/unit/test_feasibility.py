@@ -149,12 +149,13 @@ def test_the_walls_top_comes_from_the_fixtures_standing_around_the_shelf():
     assert walls_top_m(scene) == pytest.approx(0.18)
 
 
-def test_a_start_within_the_wrists_reach_of_the_free_wall_sweeps_high_enough_to_clear_it():
-    from skills.sweep import SWEEP_HEIGHT_M, WRIST_BOTTOM_ABOVE_GRIP_M, WRIST_REACH_M, WRIST_WALL_CLEARANCE_M
+def test_a_free_space_too_narrow_for_both_clearances_sweeps_high_enough_for_the_wrist_to_clear_the_walls():
+    from skills.sweep import SWEEP_HEIGHT_M, WRIST_BOTTOM_ABOVE_GRIP_M, WRIST_WALL_CLEARANCE_M
 
     clear_h = 0.18 - WRIST_BOTTOM_ABOVE_GRIP_M + WRIST_WALL_CLEARANCE_M
     half = 0.14
-    for free_start_u, expect_bound in ((-0.08, False), (half - WRIST_REACH_M + 0.01, True)):
+    cell_h = dict((n, (lo, hi)) for n, lo, hi in SPACES["sweep"].bounds)["h_m"]
+    for free_start_u, tight in ((-0.08, False), (half - SWEEP_WRIST_ROOM_M - 0.01, True)):
         context = _context(
             shelf_width_m=2 * half,
             lean_sign=1.0,
@@ -165,13 +166,14 @@ def test_a_start_within_the_wrists_reach_of_the_free_wall_sweeps_high_enough_to_
         )
         narrowed = dict((n, (lo, hi)) for n, lo, hi in scene_space("sweep", context, SPACES["sweep"]).bounds)
         heuristic = heuristic_parameters("sweep", context, SPACES["sweep"])
-        near_wall = half - heuristic["y_m"] < WRIST_REACH_M
-        assert heuristic["h_m"] == pytest.approx(clear_h if near_wall else SWEEP_HEIGHT_M)
-        if expect_bound:  # every start is within the wrist's reach: the box rises too
-            assert narrowed["h_m"][0] == pytest.approx(clear_h)
-        else:
-            assert narrowed["h_m"] == dict((n, (lo, hi)) for n, lo, hi in SPACES["sweep"].bounds)["h_m"]
+        if tight:  # the start sits the wrist's room from the free wall, and the wrist over it
+            assert heuristic["y_m"] == pytest.approx(half - SWEEP_WRIST_ROOM_M)
+            assert narrowed["h_m"] == (pytest.approx(clear_h), cell_h[1])
+            assert heuristic["h_m"] == pytest.approx(clear_h)
+        else:  # a roomy free space keeps the heuristic's height and the cell's bounds
+            assert narrowed["h_m"] == cell_h
+            assert heuristic["h_m"] == pytest.approx(SWEEP_HEIGHT_M)
     unknown = _context(
-        shelf_width_m=2 * half, lean_sign=1.0, free_start_m=0.06, free_end_m=half, stack_thickness_m=0.2
+        shelf_width_m=2 * half, lean_sign=1.0, free_start_m=0.11, free_end_m=half, stack_thickness_m=0.25
     )
     assert heuristic_parameters("sweep", unknown, SPACES["sweep"])["h_m"] == pytest.approx(SWEEP_HEIGHT_M)
