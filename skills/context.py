@@ -44,8 +44,6 @@ class SkillContext:
         table_edge_y_m: World y of the table edge the item lies at.
         hang_length_m: Distance from the grip site down to the item's far end once it is
             grasped and turned upright (nominal before the grasp, measured after it).
-        walls_top_m: Height of the shelf's walls above the board, from the scene's fixtures
-            (None where the scene knows no walls).
     """
 
     shelf_origin_in_world_m: torch.Tensor
@@ -63,7 +61,6 @@ class SkillContext:
     table_top_m: torch.Tensor
     table_edge_y_m: torch.Tensor
     hang_length_m: torch.Tensor
-    walls_top_m: torch.Tensor | None = None
 
     def shelf_to_world(self, points_in_shelf_m: torch.Tensor) -> torch.Tensor:
         """Shelf-frame points (..., 3) to world frame."""
@@ -140,26 +137,4 @@ def context_from_scene(
         table_top_m=_scalar(table_top_m),
         table_edge_y_m=_scalar(table_edge_y_m),
         hang_length_m=_scalar(item.size_m[1] - GRASP_DEPTH_M),
-        walls_top_m=None if (top := walls_top_m(scene)) is None else _scalar(top),
     )
-
-
-WALL_SEARCH_MARGIN_M = 0.05  # fixtures this far around the shelf's inner volume count as its walls
-
-
-def walls_top_m(scene: SceneState) -> float | None:
-    """The highest top of the fixtures standing around the shelf's inner volume (its side and
-    back walls), above the board; None where there is none (the board's own top is 0)."""
-    shelf = scene.shelf
-    tops = []
-    for fixture in scene.fixtures:
-        corners = shelf.to_shelf_frame(fixture.corners_in_world_m())  # (8, 3)
-        x, y = corners[:, 0].mean(), corners[:, 1].mean()
-        if not (-WALL_SEARCH_MARGIN_M <= x <= shelf.depth_m + WALL_SEARCH_MARGIN_M):
-            continue
-        if abs(y) > shelf.width_m / 2 + WALL_SEARCH_MARGIN_M:
-            continue
-        top = float(corners[:, 2].max())
-        if top > 0.01 and float(corners[:, 2].min()) < top - 0.02:  # stands up from the board
-            tops.append(top)
-    return max(tops) if tops else None

@@ -56,17 +56,6 @@ SWEEP_TILT_DEG = 5.0
 # the last object past upright on 3 of 10 seeds (shelf_035 seeds 0-9, benchmarks/README.md).
 SWEEP_OVERTRAVEL_M = -0.01
 GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction
-# The wrist (the Kinova's bracelet with its camera bump, which faces the free wall) is wider
-# than the fingers: at the sweep's 5 deg tilt it reaches 88 mm from the grip site towards the
-# free wall, and its lowest point is 137 mm above the grip site (measured in the simulator).
-# At the heuristic's 5 cm sweeping height it then passes 7 mm above 18 cm walls. Where the
-# free space is too narrow for both clearances, the start sits SWEEP_WRIST_ROOM_M from the
-# free wall and the wrist hit the wall's top edge (generalisation suite); there the sweep runs
-# high enough for the wrist to clear the walls by WRIST_WALL_CLEARANCE_M. Raising it wherever
-# a start lies within the reach (shelf_035's heuristic starts 3.9-8 cm from the wall) cost
-# shelf_035 3 of its 17 successes (20 seeds, one attempt per skill).
-WRIST_BOTTOM_ABOVE_GRIP_M = 0.137
-WRIST_WALL_CLEARANCE_M = 0.02
 
 
 @functools.cache
@@ -161,28 +150,20 @@ class Sweep(Primitive):
 
     def scene_limits(self, context: SkillContext) -> dict[str, tuple[float, float]]:
         """The start lies in the free space, at least ``SWEEP_MIN_START_CLEARANCE_M`` beyond
-        the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall (where the free space is
-        narrower than both, the wall's room is kept: the start is ``SWEEP_WRIST_ROOM_M`` short of
-        the free wall); the slide stops with the closed fingers short of the lean wall's inner face. Where the free space is that narrow,
-        the sweep runs high enough for the wrist to clear the walls' top."""
+        the objects and ``SWEEP_WRIST_ROOM_M`` short of the free wall; the slide stops with
+        the closed fingers short of the lean wall's inner face."""
         s = float(context.lean_sign)
         half = float(context.shelf_width_m) / 2
         # u: shelf-frame y times the lean sign, so the lean wall is at -half, the free wall at +half.
         low_u = s * float(context.free_start_m) + SWEEP_MIN_START_CLEARANCE_M
         high_u = half - SWEEP_WRIST_ROOM_M
-        tight = low_u > high_u
-        if tight:  # a free space too narrow for both: the wrist's room from the wall wins
-            # NB: halfway between the two put the fingers 1.2-2.9 cm from the free wall, and in
-            # 6 of the generalisation suite's 60 cells the wrist (wider than the fingers, tipped
-            # towards that wall) hit it, a fixture contact the back-out touched again. Fingers
-            # that come down on the objects' feet push them; the wall ends the run.
-            low_u = high_u = max(high_u, -half + GRIPPER_HALF_THICKNESS_M)
+        if low_u > high_u:  # a free space too narrow: as far from both as the walls allow
+            low_u = high_u = min(
+                max((low_u + high_u) / 2, -half + GRIPPER_HALF_THICKNESS_M), half - GRIPPER_HALF_THICKNESS_M
+            )
         start = (low_u, high_u) if s > 0 else (-high_u, -low_u)
         longest_slide = high_u - (-half + GRIPPER_HALF_THICKNESS_M)
-        limits = {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}
-        if tight:  # the start as near the free wall as it may be, and the wrist over it
-            limits["h_m"] = (_wrist_clear_height_m(context), float("inf"))
-        return limits
+        return {"y_m": start, "d_m": (0.0, max(0.0, longest_slide))}
 
     def checks(self, before: SceneState, after: SceneState, limits: PrimitiveLimits) -> dict[str, Any]:
         """Mean shelf-object tilt before and after, the worst after, and whether every shelf
@@ -215,11 +196,3 @@ class Sweep(Primitive):
             f"worst {checks['worst_tilt_deg']:.1f} (max {limits.max_tilt_deg:g})"
             + (f": {', '.join(problems)}" if problems else "")
         )
-
-
-def _wrist_clear_height_m(context: SkillContext) -> float:
-    """The sweeping height (grip site above the board) at which the wrist clears the walls'
-    top by ``WRIST_WALL_CLEARANCE_M``; ``SWEEP_HEIGHT_M`` where the walls are unknown."""
-    if context.walls_top_m is None:
-        return SWEEP_HEIGHT_M
-    return float(context.walls_top_m) - WRIST_BOTTOM_ABOVE_GRIP_M + WRIST_WALL_CLEARANCE_M

@@ -47,8 +47,10 @@ def test_sweep_starts_inside_the_walls_whatever_the_cells_bounds(lean_sign, widt
     if room >= SWEEP_MIN_START_CLEARANCE_M + SWEEP_WRIST_ROOM_M:
         assert starts_u[0] == pytest.approx(free_start_u + SWEEP_MIN_START_CLEARANCE_M)  # beside the objects
         assert starts_u[1] == pytest.approx(half - SWEEP_WRIST_ROOM_M)  # the wrist clears the free wall
-    else:  # too narrow for both: one start, the wrist's room short of the free wall
-        assert starts_u == pytest.approx([half - SWEEP_WRIST_ROOM_M] * 2)
+    else:  # too narrow for both: one start, halfway between what each side asks for
+        middle = (free_start_u + SWEEP_MIN_START_CLEARANCE_M + half - SWEEP_WRIST_ROOM_M) / 2
+        expected = min(middle, half - GRIPPER_HALF_THICKNESS_M)
+        assert starts_u == pytest.approx([expected, expected])
     start = heuristic_parameters("sweep", context, cell)["y_m"]
     assert low - 1e-12 <= start <= high + 1e-12
     d_low, d_high = dict((n, (lo, hi)) for n, lo, hi in narrowed.bounds)["d_m"]
@@ -121,59 +123,3 @@ def test_a_candidate_entering_a_wall_is_rejected():
     assert float(penalty[0]) == 0.0
     assert float(penalty[1]) >= FIXTURE_REJECTION_M2
     assert 0.0 < float(penalty[2]) < 1.0  # an object: the soft collision term only
-
-
-def test_the_walls_top_comes_from_the_fixtures_standing_around_the_shelf():
-    from skills.context import walls_top_m
-
-    shelf = ShelfGeometry(
-        position_in_world_m=(0.0, -0.05, 0.81), yaw_rad=0.0, width_m=0.28, depth_m=0.25, inner_height_m=0.40
-    )
-
-    def fixture(name, centre_in_shelf, size_m):
-        return ObjectState(
-            name=name,
-            role="fixture",
-            size_m=size_m,
-            position_in_world_m=tuple(shelf.to_world_frame(np.array(centre_in_shelf))),
-            quaternion_wxyz_in_world=(1.0, 0.0, 0.0, 0.0),
-            upright_axis=2,
-        )
-
-    board = fixture("board", (0.125, 0.0, -0.01), (0.25, 0.28, 0.02))
-    table = fixture("table", (-0.2, 0.0, -0.035), (0.8, 0.8, 0.05))
-    wall = fixture("wall_pos_y", (0.13, 0.145, 0.09), (0.26, 0.01, 0.18))
-    scene = SceneState(objects=(), fixtures=(board, table), shelf=shelf, gripper=None, time_s=0.0)
-    assert walls_top_m(scene) is None  # the board and the table are no walls
-    scene = SceneState(objects=(), fixtures=(board, table, wall), shelf=shelf, gripper=None, time_s=0.0)
-    assert walls_top_m(scene) == pytest.approx(0.18)
-
-
-def test_a_free_space_too_narrow_for_both_clearances_sweeps_high_enough_for_the_wrist_to_clear_the_walls():
-    from skills.sweep import SWEEP_HEIGHT_M, WRIST_BOTTOM_ABOVE_GRIP_M, WRIST_WALL_CLEARANCE_M
-
-    clear_h = 0.18 - WRIST_BOTTOM_ABOVE_GRIP_M + WRIST_WALL_CLEARANCE_M
-    half = 0.14
-    cell_h = dict((n, (lo, hi)) for n, lo, hi in SPACES["sweep"].bounds)["h_m"]
-    for free_start_u, tight in ((-0.08, False), (half - SWEEP_WRIST_ROOM_M - 0.01, True)):
-        context = _context(
-            shelf_width_m=2 * half,
-            lean_sign=1.0,
-            free_start_m=free_start_u,
-            free_end_m=half,
-            stack_thickness_m=free_start_u + half,
-            walls_top_m=0.18,
-        )
-        narrowed = dict((n, (lo, hi)) for n, lo, hi in scene_space("sweep", context, SPACES["sweep"]).bounds)
-        heuristic = heuristic_parameters("sweep", context, SPACES["sweep"])
-        if tight:  # the start sits the wrist's room from the free wall, and the wrist over it
-            assert heuristic["y_m"] == pytest.approx(half - SWEEP_WRIST_ROOM_M)
-            assert narrowed["h_m"] == (pytest.approx(clear_h), cell_h[1])
-            assert heuristic["h_m"] == pytest.approx(clear_h)
-        else:  # a roomy free space keeps the heuristic's height and the cell's bounds
-            assert narrowed["h_m"] == cell_h
-            assert heuristic["h_m"] == pytest.approx(SWEEP_HEIGHT_M)
-    unknown = _context(
-        shelf_width_m=2 * half, lean_sign=1.0, free_start_m=0.11, free_end_m=half, stack_thickness_m=0.25
-    )
-    assert heuristic_parameters("sweep", unknown, SPACES["sweep"])["h_m"] == pytest.approx(SWEEP_HEIGHT_M)
