@@ -22,6 +22,23 @@ GRAPHVIZ_MISSING = (
     "(`make setup` does, or `apt-get install graphviz`), or use --format dot and render it elsewhere"
 )
 FONT_SIZE_PT = 9
+FORMAT_OF_SUFFIX = {".png": "png", ".dot": "dot", ".gv": "dot"}  # an --out name that says its format
+
+
+def _out_problem(out: Path | None, format_: str) -> str | None:
+    """Why ``--out`` contradicts ``--format`` (one line), or None: a ``.json`` name for a tree
+    that has no JSON form, a ``.png``/``.dot`` name of another format, a PNG without ``.png``."""
+    if out is None:
+        return None
+    suffix = out.suffix.lower()
+    if suffix == ".json":
+        return f"--out {out}: the tree has no JSON form; give a .txt (ascii), .dot or .png path"
+    named = FORMAT_OF_SUFFIX.get(suffix)
+    if named is not None and named != format_:
+        return f"--out {out}: a {suffix} file holds --format {named}, not {format_}"
+    if format_ == "png" and suffix != ".png":
+        return f"--out {out}: --format png writes a PNG image; give a .png path"
+    return None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
         print_problems(error)
         return EXIT_BAD_INPUT
     out = args.out
+    problem = _out_problem(out, args.format)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if out is None and args.format == "png":
         out = Path(f"{cell.config.cell_id}_tree.png")
     claim = claim_outputs(Output("--out", out))

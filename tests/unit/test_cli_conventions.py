@@ -257,6 +257,21 @@ def test_tree_out_writes_the_dot_file(capsys, tmp_path):
     assert code == 0 and stdout == f"tree written to {out}\n" and out.read_text() == printed
 
 
+@pytest.mark.parametrize(
+    ("format_", "name", "says"),
+    [
+        ("ascii", "tree.json", "no JSON form"),
+        ("dot", "tree.png", "a .png file holds --format png, not dot"),
+        ("ascii", "tree.dot", "a .dot file holds --format dot, not ascii"),
+        ("png", "tree.txt", "give a .png path"),
+    ],
+)
+def test_an_out_name_that_contradicts_the_format_is_one_error_line(capsys, tmp_path, format_, name, says):
+    out = tmp_path / name
+    code, _, err = _main(capsys, ["tree", CELL, "--format", format_, "--out", str(out)])
+    assert code == 2 and len(err.splitlines()) == 1 and says in err and not out.exists()
+
+
 def test_png_without_graphviz_is_one_line_saying_to_install_it(capsys, monkeypatch, tmp_path):
     monkeypatch.setattr(shutil, "which", lambda name: None)
     out = tmp_path / "tree.png"
