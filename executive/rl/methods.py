@@ -51,7 +51,7 @@ class Method:
 # 100,000 control steps (106 episodes of 940), PPO 200,000 (213 episodes), param_ppo 2,000
 # primitive executions (at most 667 episodes of 3; PPO rounds up to whole updates, 2,016 with
 # 2 environments). Each is at least an hour of CPU on this 2-core machine (measured on 2
-# processes: SAC 0.041, PPO 0.021 CPU seconds per control step; param_ppo about 3 CPU
+# processes: SAC 0.041, PPO 0.021 CPU seconds per control step; param_ppo about 2.4 CPU
 # seconds per primitive), and the three with their learning-rate sweeps fit one working day.
 METHODS: dict[str, Method] = {
     "sac": Method(
