@@ -167,10 +167,10 @@ def lean_sign_of(scene: SceneState, previous: float | None = None) -> float:
     lean towards) decide. The roll alone flips for a stack swept upright, whose last few
     degrees can lean either way, and would put the free space where the objects are.
 
-    ``previous``: the side decided earlier in the same run (``CellSkills`` keeps it). On a
-    tie it is kept rather than re-read from the roll, so the side cannot flip between a
-    skill's retries when thin, nearly upright objects stand in the middle of a roomy shelf;
-    only clear gaps change it.
+    ``previous``: a side decided earlier. On a tie it is kept rather than re-read from the
+    roll (thin, nearly upright objects in the middle of a roomy shelf); only clear gaps
+    change it. A run's ``CellSkills`` goes further and never re-reads the side after its
+    first decision (:meth:`executive.cell.skills.CellSkills.context`).
     """
     shelf = scene.shelf
     shelf_objects = [obj for obj in scene.objects if obj.role == "shelf"]

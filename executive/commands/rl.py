@@ -151,6 +151,26 @@ def _simulator_cell(path: Path):
     return cell
 
 
+def _envs_problem(envs: int) -> str | None:
+    """Why ``--envs`` cannot be used on this machine (one line), or None."""
+    cpus = os.cpu_count() or 1
+    if envs > cpus:
+        return f"--envs: {envs} environment processes on {cpus} cores; give at most {cpus}"
+    return None
+
+
+def _trainable_cell(path: Path):
+    """The simulator cell, with the ``rl`` extra installed; or None after printing why not."""
+    cell = _simulator_cell(path)
+    if cell is None:
+        return None
+    missing = _extra_missing()
+    if missing:
+        _error(missing)
+        return None
+    return cell
+
+
 def _extra_missing() -> str | None:
     from executive.rl.dependencies import MissingExtraError, check_installed
 
@@ -165,17 +185,13 @@ def run_train(args: argparse.Namespace) -> int:
     """``executive rl train``: every input checked first (exit 2), then the training."""
     if args.seed not in TRAINING_SEEDS:
         return _error(f"--seed: training seeds lie in {describe(TRAINING_SEEDS)} (got {args.seed})")
-    cpus = os.cpu_count() or 1
-    if args.envs > cpus:
-        return _error(f"--envs: {args.envs} environment processes on {cpus} cores; give at most {cpus}")
+    if (problem := _envs_problem(args.envs)) is not None:
+        return _error(problem)
     if args.rollout_steps is not None and METHODS[args.method].algorithm != "PPO":
         return _error(f"--rollout-steps applies to PPO methods (ppo, param_ppo), not {args.method}")
-    cell = _simulator_cell(args.cell)
+    cell = _trainable_cell(args.cell)
     if cell is None:
         return EXIT_BAD_INPUT
-    missing = _extra_missing()
-    if missing:
-        return _error(missing)
     claim = claim_outputs(
         Output("--out", args.out, directory=True, lock=False),
         Output("--out (its policy)", args.out / "policy.zip"),
@@ -216,15 +232,11 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_protocol_command(args: argparse.Namespace) -> int:
     """``executive rl protocol``: the cell checked first (exit 2), then each method in turn."""
-    cpus = os.cpu_count() or 1
-    if args.envs > cpus:
-        return _error(f"--envs: {args.envs} environment processes on {cpus} cores; give at most {cpus}")
-    cell = _simulator_cell(args.cell)
+    if (problem := _envs_problem(args.envs)) is not None:
+        return _error(problem)
+    cell = _trainable_cell(args.cell)
     if cell is None:
         return EXIT_BAD_INPUT
-    missing = _extra_missing()
-    if missing:
-        return _error(missing)
     from executive.backends.session import SceneError, SimulationError, UnsupportedCellError
     from executive.rl.protocol import run_protocol
     from executive.rl.training import TrainingError
