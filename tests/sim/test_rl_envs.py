@@ -366,3 +366,49 @@ def test_without_the_extra_the_executive_works_and_rl_says_how_to_install_it():
         "import: the RL tools need gymnasium, which is not installed: pip install -e '.[rl]'" in result.stdout
     )
     assert not (ROOT / "build" / "never-written").exists()
+
+
+def test_the_protocol_sweeps_chooses_on_validation_scenes_resumes_the_winner_and_ships_it(
+    tmp_path, monkeypatch
+):
+    """A tiny budget (4 primitives, updates of 2): three sweep runs of 2 steps, one validation
+    scene each, the winner resumed to 4 and shipped where bench control reads it."""
+    import executive.rl.methods as methods
+    import executive.rl.protocol as protocol
+
+    tiny = dataclasses.replace(
+        METHODS["param_ppo"],
+        default_steps=4,
+        checkpoint_every_steps=2,
+        hyperparameters={
+            **METHODS["param_ppo"].hyperparameters,
+            "n_steps": 2,
+            "batch_size": 2,
+            "n_epochs": 1,
+        },
+    )
+    monkeypatch.setitem(methods.METHODS, "param_ppo", tiny)
+    monkeypatch.setattr(protocol, "VALIDATION_SEEDS", range(190, 191))
+    work, ship = tmp_path / "work", tmp_path / "policies"
+    record = protocol.run_protocol(
+        "param_ppo", ROOT / CELL, "shelf_035", work, ship, envs=1, progress=lambda line: None
+    )
+    assert set(record["points"]) == {"1e-4", "3e-4", "1e-3"}
+    scores = {name: point["validation_mse_mm2"] for name, point in record["points"].items()}
+    chosen = min(scores, key=scores.get)
+    assert protocol.rate_name(record["chosen_learning_rate"]) == chosen
+    assert all(point["env_steps"] == 2 for point in record["points"].values())  # scored at the quarter
+    shipped = ship / "shelf_035" / "param_ppo"
+    provenance = json.loads((shipped / "provenance.json").read_text())
+    assert (
+        provenance["env_steps"] == 4
+        and provenance["selection"]["chosen_learning_rate"] == record["chosen_learning_rate"]
+    )
+    assert [(s["from_step"], s["to_step"]) for s in provenance["segments"]] == [(0, 2), (2, 4)]
+    assert (shipped / "policy.zip").is_file() and (shipped / "vecnormalize.pkl").is_file()
+    assert (shipped / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
+    # a rerun trains nothing again: the sweep's scores and the full run are kept
+    again = protocol.run_protocol(
+        "param_ppo", ROOT / CELL, "shelf_035", work, ship, envs=1, progress=lambda line: None
+    )
+    assert again["points"] == record["points"]
