@@ -412,3 +412,4 @@ def test_the_protocol_sweeps_chooses_on_validation_scenes_resumes_the_winner_and
         "param_ppo", ROOT / CELL, "shelf_035", work, ship, envs=1, progress=lambda line: None
     )
     assert again["points"] == record["points"]
+    assert len(json.loads((shipped / "provenance.json").read_text())["segments"]) == 2  # no new training
