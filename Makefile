@@ -56,7 +56,7 @@ run: setup
 	$(BIN)/executive run cell_configs/shelf_035.yaml
 
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=20
 
 LINTED := executive skills models perception tests benchmarks
 
