@@ -88,6 +88,11 @@ def rolling_mean(values: np.ndarray, window: int = ROLLING_EPISODES) -> np.ndarr
     return (cumulative[ends] - cumulative[starts]) / (ends - starts)
 
 
+def _thousands(steps: float, _position: int) -> str:
+    """An axis tick: 50k rather than 50000, so that six ticks fit under a panel."""
+    return f"{steps / 1000:g}k" if abs(steps) >= 1000 else f"{steps:g}"
+
+
 def plot_curves(curves: list[LearningCurve], path: Path, title: str, unit: str = "control steps") -> None:
     """Writes a two-panel figure to ``path``: return and final-state MSE (10^3 mm^2, log
     scale) against environment steps; each episode a faint dot, the running mean of
@@ -113,6 +118,7 @@ def plot_curves(curves: list[LearningCurve], path: Path, title: str, unit: str =
         title="final-state error against the goal",
     )
     for axes in (axes_return, axes_error):
+        axes.xaxis.set_major_formatter(_thousands)
         axes.grid(alpha=0.3)
         axes.legend(fontsize=8)
     figure.suptitle(f"{title} (dots: episodes; lines: mean of {ROLLING_EPISODES})")

@@ -200,6 +200,12 @@ def _ship(
     provenance = read_provenance(winner)
     provenance["selection"] = record
     write_json_atomically(out / PROVENANCE_FILE, provenance)
+    plot_learning_curve(method, cell_id, winner, runs, out / CURVE_FILE)
+
+
+def plot_learning_curve(method: Method, cell_id: str, winner: Path, runs: list[Path], path: Path) -> None:
+    """The shipped learning-curve figure: every sweep run's episodes, the winner's marked
+    (shipped), against environment steps (the method's unit)."""
     curves = [
         read_curve(
             run,
@@ -209,4 +215,4 @@ def _ship(
         for run in runs
     ]
     unit = "primitive executions" if method.environment == "primitive" else "control steps"
-    plot_curves(curves, out / CURVE_FILE, f"{method.name} on {cell_id}", unit)
+    plot_curves(curves, path, f"{method.name} on {cell_id}", unit)
