@@ -77,6 +77,11 @@ class SimRobot:
         self._arm_qpos = np.array(robot._ref_joint_pos_indexes)
         self._arm_qvel = np.array(robot._ref_joint_vel_indexes)
         self._arm_actuators = np.array(robot._ref_arm_joint_actuator_indexes)
+        # Joints without limits (the Gen3's 1, 3, 5, 7) turn either way: a posture goes the
+        # shortest way round on them; a limited joint must go the way its range allows.
+        self._arm_continuous = np.array(
+            [not model.jnt_limited[model.joint(name).id] for name in robot.robot_joints]
+        )
         self._finger_qvel = np.array(robot._ref_gripper_joint_vel_indexes["right"])
         geom_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(model.ngeom)]
         body_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or "" for b in range(model.nbody)]
@@ -295,6 +300,15 @@ class SimRobot:
         )
         return float(np.linalg.norm(velocity[3:]))
 
+    def _posture_error_rad(self, target_rad: np.ndarray) -> np.ndarray:
+        """Each arm joint's way to ``target_rad`` (n_joints,): the shortest way round on a
+        continuous joint, the plain difference on a limited one (wrapping it would drive a
+        joint more than half a turn from its target into its limit, where it stays: joint 4
+        at -152.4 deg against home's 108.3 deg read 99.3 deg off and never moved)."""
+        error = target_rad - self.sim.data.qpos[self._arm_qpos]
+        wrapped = (error + np.pi) % (2 * np.pi) - np.pi
+        return np.where(self._arm_continuous, wrapped, error)
+
     def _step_posture(self, goal: PostureGoal) -> None:
         model, data = self.sim.model, self.sim.data
         target = np.array(goal.joint_positions_rad)
@@ -302,8 +316,7 @@ class SimRobot:
         substeps = int(round(env.control_timestep / env.model_timestep))
         gripper_ctrl = data.ctrl.copy()
         for _ in range(substeps):
-            error = target - data.qpos[self._arm_qpos]
-            error = (error + np.pi) % (2 * np.pi) - np.pi  # continuous joints: shortest way
+            error = self._posture_error_rad(target)
             torque = (
                 POSTURE_KP * error - POSTURE_KD * data.qvel[self._arm_qvel] + data.qfrc_bias[self._arm_qvel]
             )
@@ -316,7 +329,7 @@ class SimRobot:
             self._fault = fault
             self._end(GoalState.FAILED, fault)
             return
-        error = np.abs((target - data.qpos[self._arm_qpos] + np.pi) % (2 * np.pi) - np.pi).max()
+        error = np.abs(self._posture_error_rad(target)).max()
         if error <= goal.tolerance_rad and np.abs(data.qvel[self._arm_qvel]).max() < 0.05:
             # Hand back to OSC: its goal becomes the pose just reached.
             mujoco.mj_forward(model, data)
