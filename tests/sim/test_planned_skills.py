@@ -8,6 +8,8 @@ check (inside the shelf, upright): the 2-skill set never straightens the shelf o
 
 The planner runs without its heuristic prior (``prior="none"``): with it, the heuristic is
 the first candidate, and a broken model that scores every candidate alike would still pass.
+That comparison is marked ``slow`` (``benchmarks/slow_tests.py`` runs it); the other tests
+here are quick checks of the planner's trust margin and second opinion.
 """
 
 import numpy as np
@@ -44,6 +46,7 @@ def _chain(cell, sim, choose) -> bool:
     return _item_stowed(cell, sim)
 
 
+@pytest.mark.slow  # 2-3 min: 20 simulated push+transport chains (benchmarks/slow_tests.py runs it)
 def test_planned_push_and_transport_beat_random_parameters_by_30_points():
     cell = load_cell("cell_configs/shelf_035.yaml")
     demonstration = demonstration_for(("push", "transport"))
