@@ -1,0 +1,143 @@
+"""One heuristic sweep on each cell of the generalisation suite: how it ends, by lean side.
+
+Usage: .venv/bin/python benchmarks/bench_sweep_cells.py [--first-seed 0] [--seeds 200]
+       [--jobs 2] [--json PATH]
+
+The cells are :mod:`bench_generalize`'s (tuning seeds 0-199 by default: tune only there).
+Each cell is built for its seed, and the sweep runs once with the heuristic's parameters
+(:meth:`executive.cell.skills.CellSkills.heuristic` on the true scene: no perception, no retry, no
+fallback, no tree), from the arm's home posture. Its end is one of: ``upright`` (the
+execution succeeded and every shelf object stands within the cell's ``max_tilt_deg`` and
+inside: the step's verification), ``leaning`` (succeeded, verification failed),
+``unreachable`` (a required key pose or the posture not reached in time), ``contact`` (an
+arm link touched a fixture: a robot fault) or ``other``. Counts are printed per lean side
+(``-y wall``: the free space lies towards the robot's axis; ``+y wall``: towards the far side
+of the shelf, offset 5 cm from the robot's axis), each seed's line as it ends. One sweep is
+about 1-4 s of wall time; a cell's build about 1 s. ``--jobs`` worker processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+ENDS = ("upright", "leaning", "unreachable", "contact", "other")
+
+
+def _sweep_once(seed: int) -> dict:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+    import bench_generalize
+
+    from executive.backends.sim.cell import SimCell
+    from executive.backends.sim.robot import SimRobot
+    from executive.cell.skills import CellSkills
+    from executive.config.loading import load_cell
+
+    drawn = bench_generalize.draw_cell(
+        seed, bench_generalize.load_template(), bench_generalize.load_catalog()
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        cell = load_cell(str(bench_generalize.write_cell(Path(folder), drawn.name, drawn.data)))
+        with SimCell(cell, seed) as sim:
+            skills = CellSkills(cell, SimRobot(sim), sim.state)
+            side = "-y wall" if skills.context(sim.state()).lean_sign > 0 else "+y wall"
+            parameters = skills.heuristic("sweep")
+            started = time.perf_counter()
+            outcome = skills.execute("sweep", parameters)
+            wall_s = time.perf_counter() - started
+    reason = outcome.reason or ""
+    if outcome.state.value == "succeeded":
+        end = "upright" if outcome.checks.get("shelf_upright") else "leaning"
+    elif "not reached" in reason:
+        end = "unreachable"
+    elif "fixture_contact" in reason or " hit " in reason:
+        end = "contact"
+    else:
+        end = "other"
+    return {
+        "seed": seed,
+        "lean_wall": side,
+        "width_m": float(drawn.data["shelf"]["width_m"]),
+        "end": end,
+        "reason": reason,
+        "worst_tilt_deg": outcome.checks.get("worst_tilt_deg"),
+        "parameters": {name: round(value, 4) for name, value in parameters.items()},
+        "robot_time_s": round(outcome.robot_time_s, 2),
+        "wall_s": round(wall_s, 2),
+    }
+
+
+def summary(results: list[dict]) -> dict[str, dict[str, int]]:
+    """Counts of each end per lean side and over all: side -> end -> count (with ``cells``)."""
+    table = {}
+    for side in ("-y wall", "+y wall", "all"):
+        chosen = [r for r in results if side in ("all", r["lean_wall"])]
+        counts = Counter(r["end"] for r in chosen)
+        table[side] = {"cells": len(chosen), **{end: counts.get(end, 0) for end in ENDS}}
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=200, help="how many seeds from --first-seed")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args(argv)
+    if args.seeds < 1 or args.jobs < 1:
+        parser.error("--seeds and --jobs must be at least 1")
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    results, started = [], time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        for done, result in enumerate(pool.map(_sweep_once, seeds), start=1):
+            results.append(result)
+            print(
+                f"[{done}/{len(seeds)}] seed {result['seed']} ({result['lean_wall']}, width {result['width_m']:.3f} m):"
+                f" {result['end']}" + (f" ({result['reason'][:90]})" if result["reason"] else ""),
+                flush=True,
+            )
+    table = summary(results)
+    print(
+        f"\none heuristic sweep per cell, seeds {seeds[0]}-{seeds[-1]} ({time.perf_counter() - started:.0f} s)"
+    )
+    print(f"  {'objects lean on':<16}{'cells':>6}" + "".join(f"{end:>12}" for end in ENDS))
+    for side, counts in table.items():
+        print(f"  {side:<16}{counts['cells']:>6}" + "".join(f"{counts[end]:>12}" for end in ENDS))
+    if args.json:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+        ).stdout.strip()
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(
+            json.dumps(
+                {
+                    "command": " ".join(
+                        ["benchmarks/bench_sweep_cells.py", *(argv if argv is not None else sys.argv[1:])]
+                    ),
+                    "commit": commit,
+                    "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                    "summary": table,
+                    "cells": results,
+                },
+                indent=2,
+            )
+            + "\n"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
