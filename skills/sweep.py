@@ -50,7 +50,7 @@ CLEARANCE_ABOVE_OBJECTS_M = 0.07  # grip site above the tallest object when lift
 # objects in mid-depth (joint 6 at its limit, 17-28 mm and 3-5 deg short however long it
 # waited). One heuristic sweep on each tuning cell 0-199 of the generalisation suite
 # (benchmarks/bench_sweep_cells.py): objects leaning on the +y wall (free side far from the
-# robot) left upright 29 -> 48 of 100, on the -y wall 53 -> 53 of 100 (benchmarks/README.md).
+# robot) left upright 29 -> 42 of 100, on the -y wall 53 -> 54 of 100 (benchmarks/README.md).
 ENTRY_CLEARANCE_M = 0.04  # grip site above the tallest object at the entry waypoint
 ENTRY_SETBACK_M = 0.04  # the entry waypoint this far in front of the sweep's line (towards the open front)
 RETREAT_M = 0.15  # ends in front of the shelf, so the posture reset that follows is short
