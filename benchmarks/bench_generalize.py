@@ -11,7 +11,10 @@ cameras, fixtures and demonstration) with its scene replaced by a draw of the ce
 - the tilt range [5, 30] deg of every shelf object (the scene seed draws each tilt), leaning
   towards a side drawn per cell (``negative_y`` or ``positive_y`` with even odds);
 - the item a flat catalog object (role ``table``, rigid) or a random box with the collection
-  cell's item range (density times the same factor), with even odds.
+  cell's item range (density times the same factor), with even odds;
+- the masses the planner's models are given off by up to 20 % (``model.mass_error_fraction``
+  0.2: each object's mass times a factor uniform in [0.8, 1.2], one per object and seed, as
+  a warehouse's records would be; the heuristic does not use masses).
 
 The ranges are those of ``cell_configs/collection.yaml`` (a unit test holds them equal). The
 tuning split is seeds 0-199, the test split seeds 1000-1059; tune only on the tuning split.
@@ -113,6 +116,7 @@ LEAN_SIDES = ("negative_y", "positive_y")  # even odds
 
 MAX_INVALID_RATE = 0.10  # the suite's bar on redrawn (schema-invalid) draws
 MAX_DRAWS_PER_CELL = 100  # a seed with no valid draw in this many is an error of the suite
+MASS_ERROR_FRACTION = 0.2  # how wrong the masses the planner is told may be (model.mass_error_fraction)
 OVERRIDE_MIN_CHANGE = 0.1  # largest normalised component ([-1, 1] scale) an override changes
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 0
@@ -242,6 +246,7 @@ def cell_data(seed: int, scene: dict[str, Any], template: dict[str, Any]) -> dic
     data["shelf"]["width_m"] = scene["width_m"]
     data["shelf_objects"] = copy.deepcopy(scene["shelf_objects"])
     data["table_item"]["object"] = copy.deepcopy(scene["item"])
+    data.setdefault("model", {})["mass_error_fraction"] = MASS_ERROR_FRACTION
     return data
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from executive.cell.known_masses import with_recorded_masses
 from executive.cell.skills import CellSkills
 from executive.config.loading import LoadedCell
 from executive.success_check import SuccessReport, check_success
@@ -76,9 +77,10 @@ class CellServices:
     def plan(self, request: SkillRequest, scene: SceneState, seed: int) -> PlannedParameters:
         if self.planner is None:
             raise RuntimeError("this run has no planner (heuristic mode)")
+        told = with_recorded_masses(scene, self.seed, self.cell.config.model.mass_error_fraction)
         result, parts = self.planner.plan(
             request.skill,
-            scene,
+            told,
             scale=self.budget_scale,
             seed=seed,
             settings=request.budget,

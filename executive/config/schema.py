@@ -488,6 +488,11 @@ class ModelConfig(StrictModel):
     ensemble: list[Annotated[str, Field(pattern=r"^[a-z0-9_]+$")]] = []
     ensemble_top_k: Annotated[int, Field(ge=1, le=1000)] = 16  # candidates the members score per plan
     ensemble_spread_weight: Annotated[float, Field(ge=0, le=10)] = 1.0  # std multiple added to the mean cost
+    # How wrong the masses the models are given may be (a warehouse's records are not exact):
+    # each object's known mass (the catalog's for a catalog item, the draw's for a random box)
+    # times a factor uniform in [1 - f, 1 + f], one per object and scene seed
+    # (executive/cell/known_masses.py). 0: exact; the generalisation suite uses 0.2.
+    mass_error_fraction: Annotated[float, Field(ge=0, le=0.5)] = 0.0
 
 
 class IntRange(StrictModel):

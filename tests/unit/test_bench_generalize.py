@@ -55,9 +55,10 @@ def test_every_drawn_cell_is_inside_the_distribution_on_the_template(seed, templ
     cell = suite.draw_cell(seed, template, catalog)
     data = cell.data
     assert data["cell_id"] == f"gen_{seed}" and data["seed"] == seed
-    # Only the scene parts differ from shelf_035.yaml.
-    for section in ("skills", "planner", "model", "success", "demonstration", "cameras", "table", "backend"):
+    # Only the scene parts and the masses' record error differ from shelf_035.yaml.
+    for section in ("skills", "planner", "success", "demonstration", "cameras", "table", "backend"):
         assert data[section] == template[section], section
+    assert data["model"] == {**template["model"], "mass_error_fraction": 0.2}
     assert {k: v for k, v in data["shelf"].items() if k != "width_m"} == {
         k: v for k, v in template["shelf"].items() if k != "width_m"
     }
