@@ -7,9 +7,7 @@ about the shelf's depth axis (positive tips the fingers towards that wall).
 
 The gripper enters from above in the free space beside the objects (fingers closed and
 lined up along the shelf's depth, the gripper's narrow side across the slot), tilts in free
-space above the shelf (a little in front of the sweep's line and lower than it leaves, so
-the far side of a wide shelf stays in reach), descends, slides, lifts out and retreats in
-front of the shelf.
+space above the shelf, descends, slides, lifts out and retreats in front of the shelf.
 
 Heuristic: start a little into the free space beside the objects, sweep low on their feet,
 tipped slightly towards the lean wall, and stop just short of where the upright stack ends.
@@ -43,16 +41,7 @@ from skills.primitive import (
 from skills.robot import GripperCommand
 from skills.scene import SceneState
 
-CLEARANCE_ABOVE_OBJECTS_M = 0.07  # grip site above the tallest object when lifting out and leaving
-# The entry waypoint ('above') sits lower and nearer the open front than the exit, and is
-# a via point (25 mm, 0.1 rad): on the far side of a wide shelf (world y below -0.15 m,
-# objects 0.27-0.30 m tall) the arm could not point the gripper down at 7 cm over the
-# objects in mid-depth (joint 6 at its limit, 17-28 mm and 3-5 deg short however long it
-# waited). One heuristic sweep on each tuning cell 0-199 of the generalisation suite
-# (benchmarks/bench_sweep_cells.py): objects leaning on the +y wall (free side far from the
-# robot) left upright 29 -> 42 of 100, on the -y wall 53 -> 54 of 100 (benchmarks/README.md).
-ENTRY_CLEARANCE_M = 0.04  # grip site above the tallest object at the entry waypoint
-ENTRY_SETBACK_M = 0.04  # the entry waypoint this far in front of the sweep's line (towards the open front)
+CLEARANCE_ABOVE_OBJECTS_M = 0.07  # grip site above the tallest object when entering/leaving
 RETREAT_M = 0.15  # ends in front of the shelf, so the posture reset that follows is short
 
 # The heuristic (tuned on shelf_035.yaml seeds 0-4 by watching runs; benchmarks/README.md).
@@ -106,8 +95,7 @@ class Sweep(Primitive):
             GripperCommand.CLOSE,
             max_speed_m_s=0.35,
             timeout_s=4.0,
-            tolerance_m=0.025,
-            tolerance_rad=0.1,
+            tolerance_m=0.015,
             must_rest=False,
         ),
         KeyPoseSettings("enter", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=2.5, required=False),
@@ -123,7 +111,6 @@ class Sweep(Primitive):
         s = context.lean_sign
         x_mid = torch.full_like(y, 0.0) + context.shelf_depth_m / 2
         clear = torch.full_like(y, 0.0) + context.tallest_top_m + CLEARANCE_ABOVE_OBJECTS_M
-        entry_clear = torch.full_like(y, 0.0) + context.tallest_top_m + ENTRY_CLEARANCE_M
         y_end = y - s * d
 
         def point(py, pz):
@@ -143,9 +130,7 @@ class Sweep(Primitive):
         retreat = context.shelf_to_world(
             torch.stack([torch.full_like(y, -RETREAT_M), torch.zeros_like(y), clear], dim=-1)
         )
-        # Entered from in front of the sweep's line, descending in the free space beside the objects.
-        entry = context.shelf_to_world(torch.stack([x_mid - ENTRY_SETBACK_M, y, entry_clear], dim=-1))
-        positions = [entry, point(y, h), point(y_end, h), point(y_end, clear), retreat]
+        positions = [point(y, clear), point(y, h), point(y_end, h), point(y_end, clear), retreat]
         return stack_poses(positions, [orientation] * 5)
 
     def heuristic_values(self, context: SkillContext) -> dict[str, float]:
