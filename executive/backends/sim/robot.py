@@ -302,12 +302,16 @@ class SimRobot:
 
     def _posture_error_rad(self, target_rad: np.ndarray) -> np.ndarray:
         """Each arm joint's way to ``target_rad`` (n_joints,): the shortest way round on a
-        continuous joint, the plain difference on a limited one (wrapping it would drive a
-        joint more than half a turn from its target into its limit, where it stays: joint 4
-        at -152.4 deg against home's 108.3 deg read 99.3 deg off and never moved)."""
+        continuous joint; on a limited one the plain difference where it exceeds half a turn
+        (wrapping it there drove the joint the short way into its limit, where it stayed:
+        joint 4 at -152.4 deg against home's 108.3 deg read 99.3 deg off and never moved).
+
+        NB: within half a turn the wrapped value is kept on every joint, though it equals the
+        difference only to the last bit: the chain is chaotic, and a change of 1e-16 rad in
+        the first posture reset moved shelf_018's heuristic from 14/20 to 11/20."""
         error = target_rad - self.sim.data.qpos[self._arm_qpos]
         wrapped = (error + np.pi) % (2 * np.pi) - np.pi
-        return np.where(self._arm_continuous, wrapped, error)
+        return np.where(self._arm_continuous | (np.abs(error) <= np.pi), wrapped, error)
 
     def _step_posture(self, goal: PostureGoal) -> None:
         model, data = self.sim.model, self.sim.data
