@@ -5,8 +5,8 @@ Usage: .venv/bin/python benchmarks/bench_sweep_cells.py [--first-seed 0] [--seed
 
 The cells are :mod:`bench_generalize`'s (tuning seeds 0-199 by default: tune only there).
 Each cell is built for its seed, and the sweep runs once with the heuristic's parameters
-(:meth:`executive.cell.skills.CellSkills.heuristic` on the true scene: no perception, no retry, no
-fallback, no tree), from the arm's home posture. Its end is one of: ``upright`` (the
+(:meth:`executive.cell.skills.CellSkills.heuristic` on the scene of the cell's perception,
+ground truth for the suite's cells: no retry, no fallback, no tree), from the arm's home posture. Its end is one of: ``upright`` (the
 execution succeeded and every shelf object stands within the cell's ``max_tilt_deg`` and
 inside: the step's verification), ``leaning`` (succeeded, verification failed),
 ``unreachable`` (a required key pose or the posture not reached in time), ``contact`` (an
@@ -41,8 +41,7 @@ def _sweep_once(seed: int) -> dict:
     torch.set_num_threads(1)
     import bench_generalize
 
-    from executive.backends.sim.cell import SimCell
-    from executive.backends.sim.robot import SimRobot
+    from executive.cell.open import open_cell
     from executive.cell.skills import CellSkills
     from executive.config.loading import load_cell
 
@@ -51,9 +50,9 @@ def _sweep_once(seed: int) -> dict:
     )
     with tempfile.TemporaryDirectory() as folder:
         cell = load_cell(str(bench_generalize.write_cell(Path(folder), drawn.name, drawn.data)))
-        with SimCell(cell, seed) as sim:
-            skills = CellSkills(cell, SimRobot(sim), sim.state)
-            side = "-y wall" if skills.context(sim.state()).lean_sign > 0 else "+y wall"
+        with open_cell(cell, seed) as session:
+            skills = CellSkills(cell, session.robot, session.perceive)
+            side = "-y wall" if skills.context(session.perceive()).lean_sign > 0 else "+y wall"
             parameters = skills.heuristic("sweep")
             started = time.perf_counter()
             outcome = skills.execute("sweep", parameters)
