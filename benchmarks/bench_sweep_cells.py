@@ -6,11 +6,13 @@ Usage: .venv/bin/python benchmarks/bench_sweep_cells.py [--first-seed 0] [--seed
 The cells are :mod:`bench_generalize`'s (tuning seeds 0-199 by default: tune only there).
 Each cell is built for its seed, and the sweep runs once with the heuristic's parameters
 (:meth:`executive.cell.skills.CellSkills.heuristic` on the scene of the cell's perception,
-ground truth for the suite's cells: no retry, no fallback, no tree), from the arm's home posture. Its end is one of: ``upright`` (the
-execution succeeded and every shelf object stands within the cell's ``max_tilt_deg`` and
-inside: the step's verification), ``leaning`` (succeeded, verification failed),
-``unreachable`` (a required key pose or the posture not reached in time), ``contact`` (an
-arm link touched a fixture: a robot fault) or ``other``. Counts are printed per lean side
+ground truth for the suite's cells: no retry, no fallback, no tree), from the arm's home
+posture. Its end is one of: ``upright`` (the execution succeeded and every shelf object
+stands within the cell's ``max_tilt_deg`` and inside: the step's verification), ``leaning``
+(succeeded, verification failed), or the suite's class of the failure's reason
+(:func:`bench_generalize.reason_class`): ``unreachable`` (a key pose or the posture not
+reached in time), ``robot fault`` (an arm link touched a fixture), ``timeout`` (the sweep's
+time limit) or ``other``. Counts are printed per lean side
 (``-y wall``: the free space lies towards the robot's axis; ``+y wall``: towards the far side
 of the shelf, offset 5 cm from the robot's axis), each seed's line as it ends. One sweep is
 about 1-4 s of wall time; a cell's build about 1 s. ``--jobs`` worker processes.
@@ -31,7 +33,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-ENDS = ("upright", "leaning", "unreachable", "contact", "other")
+ENDS = ("upright", "leaning", "unreachable", "robot fault", "timeout", "other")
 
 
 def _sweep_once(seed: int) -> dict:
@@ -60,12 +62,9 @@ def _sweep_once(seed: int) -> dict:
     reason = outcome.reason or ""
     if outcome.state.value == "succeeded":
         end = "upright" if outcome.checks.get("shelf_upright") else "leaning"
-    elif "not reached" in reason:
-        end = "unreachable"
-    elif "fixture_contact" in reason or " hit " in reason:
-        end = "contact"
     else:
-        end = "other"
+        end = bench_generalize.reason_class(reason)
+        end = end if end in ENDS else "other"
     return {
         "seed": seed,
         "lean_wall": side,

@@ -7,7 +7,6 @@ import pytest
 from executive.cell.known_masses import mass_record_factor, with_recorded_masses
 from executive.cell.services import CellServices
 from executive.config.loading import load_cell
-from executive.config.schema import CellConfig
 from executive.tree.records import PlanBudget, SkillRequest
 from skills.scene import ObjectState, SceneState, ShelfGeometry
 
@@ -62,10 +61,8 @@ class _RecordingPlanner:
 @pytest.mark.parametrize("fraction", [0.0, 0.2])
 def test_the_planner_is_told_the_recorded_masses_of_the_runs_seed(fraction):
     cell = load_cell("cell_configs/shelf_035.yaml")
-    config = cell.config.model_copy(
-        update={"model": cell.config.model.model_copy(update={"mass_error_fraction": fraction})}
-    )
-    cell = dataclasses.replace(cell, config=CellConfig.model_validate(config.model_dump()))
+    model = cell.config.model.model_copy(update={"mass_error_fraction": fraction})
+    cell = dataclasses.replace(cell, config=cell.config.model_copy(update={"model": model}))
     scene = _scene({"shelf_0": 0.5, "item": 0.3})
     planner = _RecordingPlanner()
     services = CellServices(cell, robot=None, perceive=lambda: scene, planner=planner, seed=1003)
