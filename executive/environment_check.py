@@ -114,9 +114,13 @@ def main() -> int:
     if not found:
         import torch
 
+        from models.dynamics.precision import native_bfloat16
+
+        precision = "bfloat16 (native)" if native_bfloat16() else "float32 (this CPU has no native bfloat16)"
         print(
             f"environment ok: torch {torch.__version__}, mujoco {metadata.version('mujoco')}, "
-            f"robosuite {metadata.version('robosuite')}, one cv2 with SIFT, MUJOCO_GL={os.environ['MUJOCO_GL']}"
+            f"robosuite {metadata.version('robosuite')}, one cv2 with SIFT, MUJOCO_GL={os.environ['MUJOCO_GL']}, "
+            f"planning in {precision}"
         )
     return 1 if found else 0
 

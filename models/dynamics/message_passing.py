@@ -38,6 +38,8 @@ import functools
 import torch
 from torch import nn
 
+from models.dynamics.precision import native_bfloat16
+
 
 def _mlp_tail(tail: nn.Sequential, pre: torch.Tensor) -> torch.Tensor:
     """``tail(pre)`` for the [ReLU, Linear, ReLU, Linear] after an MLP's first layer, with the
@@ -83,13 +85,15 @@ def _linear_add_relu(x: torch.Tensor, other: torch.Tensor, weight: torch.Tensor)
     return result.permute(0, 2, 3, 1).reshape(rows, outputs)
 
 
-def fused_path_available() -> bool:
+def fused_path_available(dtype: torch.dtype = torch.float32) -> bool:
     """Whether this torch build has the oneDNN fused linear and convolution kernels the
-    fused path uses."""
+    fused path uses, for ``dtype`` on this CPU (bfloat16 ones only where it is native:
+    :func:`models.dynamics.precision.native_bfloat16`)."""
     return (
         torch.backends.mkldnn.is_available()
         and hasattr(torch.ops.mkldnn, "_linear_pointwise")
         and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
+        and (dtype != torch.bfloat16 or native_bfloat16())
     )
 
 
@@ -204,13 +208,14 @@ class MessagePassingNetwork(nn.Module):
                 under autograd the slice measured slower than updating every edge (gradient
                 descent plans 1.25x slower: new kernel shapes, the slice's backward).
             fused: Run the fused path (see the module docstring); None: whenever no
-                gradient is being recorded and this torch build has the kernels.
+                gradient is being recorded and this torch build has the kernels for the
+                dtype it would run in (autocast's, else the weights').
 
         Returns:
             Shape (V, outputs).
         """
         if fused is None:
-            fused = not torch.is_grad_enabled() and fused_path_available()
+            fused = not torch.is_grad_enabled() and fused_path_available(self._compute_dtype())
         if fused:
             return self._propagate_fused(nodes, edges, receivers, senders, groups, group_count, final_edges)
         real_edges = edges.shape[0]
@@ -261,13 +266,15 @@ class MessagePassingNetwork(nn.Module):
                 node_latent = node_latent.index_add(0, member_index, update)
         return self.decoder(node_latent)
 
+    def _compute_dtype(self) -> torch.dtype:
+        """The dtype the layers run in: autocast's where it is on, else the weights'."""
+        if torch.is_autocast_enabled("cpu"):
+            return torch.get_autocast_dtype("cpu")
+        return self.decoder[0].weight.dtype
+
     def _propagate_fused(self, nodes, edges, receivers, senders, groups, group_count, final_edges):
         """:meth:`propagate`'s fused path (no gradient): the same rounds, fewer passes."""
-        dtype = (
-            torch.get_autocast_dtype("cpu")
-            if torch.is_autocast_enabled("cpu")
-            else self.decoder[0].weight.dtype
-        )
+        dtype = self._compute_dtype()
         with torch.autocast("cpu", enabled=False):
             count = nodes.shape[0]
             rows = padded_rows(edges.shape[0])

@@ -36,6 +36,7 @@ from models.dynamics.dataset import load_dataset
 from models.dynamics.gripper_layout import layouts_from_episodes
 from models.dynamics.particle_gnn import PAPER_RADII_M, GNNConfig, Normalisation, ParticleGNN
 from models.dynamics.particles import layout_count
+from models.dynamics.precision import planning_dtype
 from models.dynamics.test_errors import RecordedErrorsError, test_error_of
 from models.dynamics.transitions import TransitionBatch, collate, episode_transitions, gripper_subset
 
@@ -421,19 +422,21 @@ def train(
 
 
 def load_planning_model(path: str | Path, *, compile_propagation: bool = False) -> torch.nn.Module:
-    """:func:`load_model` for planning: its weights held in bfloat16 and, optionally, its
-    message passing ``torch.compile``d.
+    """:func:`load_model` for planning: its weights held in the planner's float type on this
+    CPU (:func:`models.dynamics.precision.planning_dtype`: bfloat16 where it is native, else
+    float32) and, optionally, its message passing ``torch.compile``d.
 
-    The planner runs every model under bfloat16 autocast
-    (:func:`models.planning.batched_rollout.rollout_candidates`), which otherwise re-casts each
-    float32 weight (and every sliced one) on every call; predictions are bit-identical and
-    plans 5-15 % faster. Such a model must be run under bfloat16 autocast.
+    A bfloat16 model runs under bfloat16 autocast
+    (:func:`models.planning.batched_rollout.rollout_candidates` reads the weights' type),
+    which otherwise re-casts each float32 weight (and every sliced one) on every call;
+    predictions are bit-identical and plans 5-15 % faster. Such a model must be run under
+    bfloat16 autocast.
 
     Its weights do not require a gradient: planning differentiates the cost with respect
     to the candidates only (gradient descent), and autograd would otherwise also compute
     every layer's weight gradient, a product as large as the layer's own, on every step.
     """
-    model = load_model(path).to(torch.bfloat16).requires_grad_(False)
+    model = load_model(path).to(planning_dtype()).requires_grad_(False)
     if compile_propagation:
         model.compile_propagation()
     return model

@@ -56,7 +56,7 @@ def rollout_candidates(
     layouts: torch.Tensor,
     *,
     chunk: int = 128,
-    bfloat16: bool = True,
+    bfloat16: bool | None = None,
     share_prefix: bool = True,
     prefix_cache: dict | None = None,
     parameter_free_poses: int = 0,
@@ -70,8 +70,10 @@ def rollout_candidates(
         quaternions_wxyz: (B, K, 4).
         layouts: (K + 1, G, 3) gripper layouts (see :func:`gripper_layouts_for`).
         chunk: Candidates per model call.
-        bfloat16: Run the networks' layers in bfloat16 (these CPUs have AMX; positions,
-            the graph and the rigid fits stay float32).
+        bfloat16: Run the networks' layers under bfloat16 autocast (positions, the graph
+            and the rigid fits stay float32); None: as the model's weights are held
+            (:func:`models.dynamics.training.load_planning_model` holds them in bfloat16
+            only on a CPU with native bfloat16, :mod:`models.dynamics.precision`).
         share_prefix: Roll the key poses every candidate shares once (see the module
             docstring); False rolls every candidate through every key pose (the reference).
         prefix_cache: A dict kept by the caller for one model and one scene (one plan): the
@@ -85,6 +87,8 @@ def rollout_candidates(
     Returns:
         (B, M, P, 3): the objects at the last key pose.
     """
+    if bfloat16 is None:
+        bfloat16 = next(model.parameters()).dtype == torch.bfloat16
     if not bfloat16 and next(model.parameters()).dtype != torch.float32:
         raise ValueError("this model holds bfloat16 weights (a planning model): roll it with bfloat16=True")
     differentiable = torch.is_grad_enabled() and (positions_m.requires_grad or quaternions_wxyz.requires_grad)

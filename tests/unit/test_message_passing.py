@@ -44,6 +44,9 @@ def test_the_fused_path_matches_the_reference_in_float32(pooling, shuffled_group
     assert reference.abs().max() > 1e-2  # not vacuous: the network produces something
 
 
+@pytest.mark.skipif(
+    not fused_path_available(torch.bfloat16), reason="this CPU has no native bfloat16 (AVX-512 BF16 or AMX)"
+)
 def test_the_fused_path_matches_the_reference_in_bfloat16_to_its_rounding():
     graph = _graph(torch.Generator().manual_seed(2), shuffled_groups=False)
     network = _network(True).to(torch.bfloat16)
