@@ -377,6 +377,48 @@ def descend_by_rule(
     return adam_descent(cost, starts, steps, learning_rate, time_left_s)
 
 
+DESCENT_GROUP = 16
+"""Starts descended together, in one batch. A start's steps depend on the batch it is rolled
+in (the kernels' shapes set the float rounding on some CPUs: float32 on an AVX2 one), so
+whoever runs a descent splits its starts into these groups the same way: this process one
+group after another (:func:`descend_in_groups`), a rollout pool whole groups per worker. The
+plan is then the same bit for bit with a pool or without, for any number of workers."""
+
+
+def descent_groups(count: int) -> list[slice]:
+    """The rows of each :data:`DESCENT_GROUP` of ``count`` starts, in order."""
+    return [slice(first, min(first + DESCENT_GROUP, count)) for first in range(0, count, DESCENT_GROUP)]
+
+
+def joined_descents(parts: list[Descent]) -> Descent:
+    """The descents of consecutive groups of starts as one, cut to the steps all took."""
+    taken = min(len(part.costs) for part in parts)
+    return Descent(
+        torch.cat([part.costs[:taken] for part in parts], dim=1),
+        torch.cat([part.points[:taken] for part in parts], dim=1),
+    )
+
+
+def descend_in_groups(
+    cost: Cost,
+    starts: torch.Tensor,
+    steps: int,
+    learning_rate: float,
+    time_left_s: float,
+    step_rule: str = "line_search",
+    trials: int = 5,
+) -> Descent:
+    """:func:`descend_by_rule` on each :data:`DESCENT_GROUP` of ``starts`` (S, D) in turn, each
+    group given an equal share of the time left; joined (:func:`joined_descents`)."""
+    deadline = time.perf_counter() + time_left_s
+    groups = descent_groups(len(starts))
+    parts = []
+    for index, rows in enumerate(groups):
+        share_s = (deadline - time.perf_counter()) / (len(groups) - index)
+        parts.append(descend_by_rule(cost, starts[rows], steps, learning_rate, share_s, step_rule, trials))
+    return joined_descents(parts)
+
+
 def _check_step_rule(step_rule: str) -> None:
     """Raises ValueError, one line, unless ``step_rule`` is one of :data:`STEP_RULES`."""
     if step_rule not in STEP_RULES:
@@ -396,7 +438,7 @@ def gradient_descent(
     of them (``budget.step_rule``'s: :func:`descend_by_rule`).
 
     ``descend(starts, steps, learning_rate, time_left_s)``: runs that descent
-    (:func:`descend_by_rule` on ``cost`` when None; a rollout pool splits the starts between
+    (:func:`descend_in_groups` on ``cost`` when None; a rollout pool splits the groups between
     its workers, with the same result: :meth:`models.planning.planner._Scorer.descend`).
     """
     started = time.perf_counter()
@@ -412,7 +454,7 @@ def gradient_descent(
     history = [best_cost]
     steps = max(1, (budget.samples - evaluated) // starts)
     descend = descend or functools.partial(
-        descend_by_rule, cost, step_rule=budget.step_rule, trials=budget.line_search_trials
+        descend_in_groups, cost, step_rule=budget.step_rule, trials=budget.line_search_trials
     )
     descent = descend(
         u[order[:starts]].clone(),

@@ -45,7 +45,7 @@ from models.planning.costs import (
     goal_error_mm,
     predict,
 )
-from models.planning.optimisers import Budget, Descent, Prior, descend_by_rule, optimise
+from models.planning.optimisers import Budget, Descent, Prior, descend_in_groups, optimise
 from models.planning.rollout_pool import RolloutPool, RolloutPoolError
 
 LOG = logging.getLogger(__name__)
@@ -223,9 +223,9 @@ class _Scorer:
         return predict(self.model, self.problem, physical, self.prefix_cache)
 
     def descend(self, starts: torch.Tensor, steps: int, learning_rate: float, time_left_s: float) -> Descent:
-        """Gradient descent's descent (:func:`models.planning.optimisers.descend_by_rule`, by the
-        budget's step rule): split between the pool's workers if there is one (the same
-        steps), else in this process."""
+        """Gradient descent's descent (:func:`models.planning.optimisers.descend_in_groups`, by
+        the budget's step rule): its groups split between the pool's workers if there is one
+        (the same steps), else in this process."""
         self.check_stop()
         deadline = time.perf_counter() + time_left_s
         rule, trials = self.budget.step_rule, self.budget.line_search_trials
@@ -237,7 +237,7 @@ class _Scorer:
                 )  # fmt: skip
             except RolloutPoolError as error:
                 self._pool_failed(error, "descending")
-        return descend_by_rule(
+        return descend_in_groups(
             self, starts, steps, learning_rate, deadline - time.perf_counter(), rule, trials
         )
 

@@ -57,7 +57,7 @@ from typing import Any
 
 import torch
 
-from models.planning.optimisers import Descent, descend_by_rule
+from models.planning.optimisers import Descent, descend_in_groups, descent_groups, joined_descents
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
 STOP_POLL_S = 0.05  # while waiting for a worker, check the caller's stop flag this often
@@ -158,7 +158,7 @@ def _serve(connection, models, problems, prefix_caches, candidate_costs, predict
                 cache = prefix_caches.setdefault((model_token, problem_token), {})
                 model, problem = models[model_token], problems[problem_token]
                 with torch.enable_grad():
-                    descent = descend_by_rule(
+                    descent = descend_in_groups(
                         lambda u: candidate_costs(model, problem, u, cache),  # noqa: B023 - used here only
                         starts, steps, learning_rate, time_left_s, rule, trials,
                     )  # fmt: skip
@@ -323,15 +323,32 @@ class RolloutPool:
         return torch.cat(self._scatter("costs", model, problem, normalised, stop=stop))
 
     def _scatter(
-        self, kind: str, model, problem, rows: torch.Tensor, *arguments, extra_s: float = 0.0, stop=None
+        self,
+        kind: str,
+        model,
+        problem,
+        rows: torch.Tensor,
+        *arguments,
+        extra_s: float = 0.0,
+        stop=None,
+        groups: list[slice] | None = None,
     ) -> list:
         """Sends each worker a contiguous share of ``rows`` as a ``kind`` request (with the
         model and the problem first where it lacks them) and gathers the replies in order.
-        Call with the lock held."""
+        ``groups``: consecutive slices of ``rows`` that stay whole, shared out between the
+        workers (None: rows one by one). Call with the lock held."""
         self._check_open()
         model_token = self._token_of_model(model)
         problem_token = self._token_of_problem(problem)
-        shares = [share for share in torch.tensor_split(rows.detach(), self.workers) if len(share)]
+        if groups is None:
+            shares = [share for share in torch.tensor_split(rows.detach(), self.workers) if len(share)]
+        else:
+            split = [
+                part for part in torch.tensor_split(torch.arange(len(groups)), self.workers) if len(part)
+            ]
+            shares = [
+                rows.detach()[groups[int(part[0])].start : groups[int(part[-1])].stop] for part in split
+            ]
         payloads: dict[str, bytes] = {}
         for index, share in enumerate(shares):
             self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
@@ -351,10 +368,11 @@ class RolloutPool:
         *,
         stop: Callable[[], bool] | None = None,
     ) -> Descent:
-        """:func:`models.planning.optimisers.descend_by_rule` (``step_rule``, ``trials``) on
-        :func:`models.planning.costs.candidate_costs` from ``starts`` (S, D), the starts split between
-        the workers, each share descended in its worker (its gradients and points scored
-        there too); the same steps as in this process. Where a worker ran out of time first,
+        """:func:`models.planning.optimisers.descend_in_groups` (``step_rule``, ``trials``) on
+        :func:`models.planning.costs.candidate_costs` from ``starts`` (S, D), the descent's
+        groups (:data:`~models.planning.optimisers.DESCENT_GROUP`) split between the workers,
+        each share descended in its worker (its gradients and points scored there too); the
+        same steps as in this process, bit for bit. Where a worker ran out of time first,
         every share is cut to the steps all took.
 
         Raises:
@@ -364,13 +382,9 @@ class RolloutPool:
             # A worker starts no step after time_left_s, and one step is like one batch.
             replies = self._scatter(
                 "descend", model, problem, starts, steps, learning_rate, time_left_s, step_rule, trials,
-                extra_s=time_left_s, stop=stop,
+                extra_s=time_left_s, stop=stop, groups=descent_groups(len(starts)),
             )  # fmt: skip
-        taken = min(len(reply.costs) for reply in replies)
-        return Descent(
-            torch.cat([reply.costs[:taken] for reply in replies], dim=1),
-            torch.cat([reply.points[:taken] for reply in replies], dim=1),
-        )
+        return joined_descents(replies)
 
     def predict(
         self,

@@ -242,7 +242,14 @@ def test_a_short_parameterised_ppo_run_writes_a_policy_that_evaluates(tmp_path):
     assert provenance["env_id"] == PRIMITIVE_ID and provenance["command"].startswith("executive rl train")
     assert (out / "vecnormalize.pkl").is_file() and (out / "checkpoints" / "step_000000003").is_dir()
     monitor = (out / "logs" / "from_step_000000000.monitor.csv").read_text().splitlines()
-    assert monitor[1].split(",")[:4] == ["r", "l", "t", "final_mse_mm2"] and len(monitor) == 3
+    header, episodes = monitor[1].split(","), [row.split(",") for row in monitor[2:]]
+    assert header[:4] == ["r", "l", "t", "final_mse_mm2"]
+    # Every finished episode is logged with the final-state columns. How the 3 steps fall
+    # into episodes depends on the primitives' outcomes (a failed one ends an episode), which
+    # differ between CPUs at float level: one episode of 3 on an AVX-512 one, 1 + 2 on an AVX2 one.
+    assert episodes and all(len(row) == len(header) for row in episodes)
+    lengths = [int(row[header.index("l")]) for row in episodes]
+    assert all(length >= 1 for length in lengths) and sum(lengths) <= 3  # an unfinished one is not logged
 
     report = tmp_path / "eval.json"
     evaluated = run_executive(

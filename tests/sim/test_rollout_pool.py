@@ -22,7 +22,7 @@ from executive.cell.skills import CellSkills
 from executive.config.loading import load_cell
 from models.dynamics.training import load_planning_model
 from models.planning.costs import candidate_costs
-from models.planning.optimisers import Budget
+from models.planning.optimisers import DESCENT_GROUP, Budget
 from models.planning.planner import plan
 from models.planning.rollout_pool import RolloutPool, RolloutPoolError
 
@@ -150,9 +150,10 @@ def test_a_plan_takes_its_priors_cost_from_the_first_batch_exactly(problems, poo
 
 def test_a_worker_dying_in_the_descent_leaves_it_to_the_planning_process(problems, pool, caplog, monkeypatch):
     """The random batch is scored on the healthy pool; worker 1 dies as the Adam steps are
-    sent: the steps run in this process instead, and the plan is the same."""
+    sent: the steps run in this process instead, and the plan is the same. Two descent
+    groups of starts, so that worker 1 has one."""
     model, problem = problems["push"]
-    budget = Budget(samples=60, starts=4, time_limit_s=600)
+    budget = Budget(samples=10 * DESCENT_GROUP, starts=2 * DESCENT_GROUP, time_limit_s=600)
     descend = pool.descend
 
     def dying(*args, **kwargs):

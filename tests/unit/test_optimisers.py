@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from models.planning.optimisers import (
+    DESCENT_GROUP,
     OPTIMISERS,
     Budget,
     Prior,
@@ -72,7 +73,10 @@ def test_gradient_descent_spends_its_descent_share_on_steps(
 
     budget = Budget(samples=1000, starts=32, descent_share=share, step_rule=step_rule)
     result = optimise("gradient_descent", counted, 4, budget, torch.Generator().manual_seed(0))
-    assert calls == [(random_batch, False)] + descent_calls
+    # The 32 starts descend as two groups of DESCENT_GROUP (16), one after the other.
+    assert DESCENT_GROUP == 16
+    per_group = [(size // 2, gradient) for size, gradient in descent_calls]
+    assert calls == [(random_batch, False)] + per_group + per_group
     assert result.evaluated == random_batch + 32 * steps <= budget.samples
     assert len(result.history) == 1 + steps
 
