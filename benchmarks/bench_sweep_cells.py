@@ -1,7 +1,7 @@
 """One heuristic sweep on each cell of the generalisation suite: how it ends, by lean side.
 
 Usage: .venv/bin/python benchmarks/bench_sweep_cells.py [--first-seed 0] [--seeds 200]
-       [--jobs 2] [--json PATH]
+       [--jobs 2] [--json PATH] [--press-gain G]
 
 The cells are :mod:`bench_generalize`'s (tuning seeds 0-199 by default: tune only there).
 Each cell is built for its seed, and the sweep runs once with the heuristic's parameters
@@ -16,6 +16,12 @@ time limit) or ``other``. Counts are printed per lean side
 (``-y wall``: the free space lies towards the robot's axis; ``+y wall``: towards the far side
 of the shelf, offset 5 cm from the robot's axis), each seed's line as it ends. One sweep is
 about 1-4 s of wall time; a cell's build about 1 s. ``--jobs`` worker processes.
+
+Each cell's line and JSON row also say how far the grip site stopped short of the sweep's
+end pose along the shelf (``short_mm``, measured when the slide ended: reached or out of
+its time; negative: past it), which tells a sweep that stalled against the stack from one
+that got there and still left it leaning. ``--press-gain G`` runs the slide with another
+press gain than the shipped one (an experiment: ``skills/sweep.py``'s ``press``).
 """
 
 from __future__ import annotations
@@ -36,12 +42,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 ENDS = ("upright", "leaning", "unreachable", "robot fault", "timeout", "other")
 
 
-def _sweep_once(seed: int) -> dict:
+def _sweep_once(seed: int, press_gain: float | None = None) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import dataclasses
+
+    import numpy as np
     import torch
 
     torch.set_num_threads(1)
     import bench_generalize
+
+    from skills.sweep import Sweep
+
+    if press_gain is not None:  # this worker process's sweeps only
+        Sweep.specs = tuple(
+            dataclasses.replace(spec, gain=press_gain) if spec.label == "sweep" else spec
+            for spec in Sweep.specs
+        )
 
     from executive.cell.open import open_cell
     from executive.cell.skills import CellSkills
@@ -56,9 +73,23 @@ def _sweep_once(seed: int) -> dict:
             skills = CellSkills(cell, session.robot, session.perceive)
             side = "-y wall" if skills.context(session.perceive()).lean_sign > 0 else "+y wall"
             parameters = skills.heuristic("sweep")
+            slide_end_m = {}
+
+            def on_reached(label: str, robot=session.robot) -> None:
+                if label == "sweep":
+                    slide_end_m["sweep"] = np.array(robot.state().position_in_world_m)
+
+            session.robot.on_key_pose_reached = on_reached
             started = time.perf_counter()
             outcome = skills.execute("sweep", parameters)
             wall_s = time.perf_counter() - started
+            short_mm = None
+            labels = [pose.settings.label for pose in outcome.key_poses]
+            if "sweep" in slide_end_m and "sweep" in labels:
+                start = np.array(outcome.key_poses[labels.index("sweep") - 1].position_in_world_m)
+                target = np.array(outcome.key_poses[labels.index("sweep")].position_in_world_m)
+                direction = (target - start) / max(float(np.linalg.norm(target - start)), 1e-9)
+                short_mm = round(float(np.dot(target - slide_end_m["sweep"], direction)) * 1000, 1)
     reason = outcome.reason or ""
     if outcome.state.value == "succeeded":
         end = "upright" if outcome.checks.get("shelf_upright") else "leaning"
@@ -72,6 +103,7 @@ def _sweep_once(seed: int) -> dict:
         "end": end,
         "reason": reason,
         "worst_tilt_deg": outcome.checks.get("worst_tilt_deg"),
+        "short_mm": short_mm,
         "parameters": {name: round(value, 4) for name, value in parameters.items()},
         "robot_time_s": round(outcome.robot_time_s, 2),
         "wall_s": round(wall_s, 2),
@@ -94,17 +126,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=200, help="how many seeds from --first-seed")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", type=Path)
+    parser.add_argument(
+        "--press-gain", type=float, help="the slide's press gain (default: the shipped sweep's)"
+    )
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.jobs < 1:
         parser.error("--seeds and --jobs must be at least 1")
+    if args.press_gain is not None and not 0.5 <= args.press_gain <= 5.0:
+        parser.error(f"--press-gain must be within [0.5, 5], not {args.press_gain:g}")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     results, started = [], time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for done, result in enumerate(pool.map(_sweep_once, seeds), start=1):
+        for done, result in enumerate(pool.map(_sweep_once, seeds, [args.press_gain] * len(seeds)), start=1):
             results.append(result)
             print(
                 f"[{done}/{len(seeds)}] seed {result['seed']} ({result['lean_wall']}, width {result['width_m']:.3f} m):"
-                f" {result['end']}" + (f" ({result['reason'][:90]})" if result["reason"] else ""),
+                f" {result['end']}"
+                + (f", {result['short_mm']:g} mm short" if result["short_mm"] is not None else "")
+                + (f" ({result['reason'][:90]})" if result["reason"] else ""),
                 flush=True,
             )
     table = summary(results)
@@ -114,6 +153,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'objects lean on':<16}{'cells':>6}" + "".join(f"{end:>12}" for end in ENDS))
     for side, counts in table.items():
         print(f"  {side:<16}{counts['cells']:>6}" + "".join(f"{counts[end]:>12}" for end in ENDS))
+    for end in ("upright", "leaning"):
+        shorts = sorted(r["short_mm"] for r in results if r["end"] == end and r["short_mm"] is not None)
+        if shorts:
+            print(
+                f"  the slide's end, {end} cells: median {shorts[len(shorts) // 2]:g} mm short of its pose"
+                f" (range {shorts[0]:g} to {shorts[-1]:g} mm)"
+            )
     if args.json:
         commit = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
