@@ -436,7 +436,11 @@ def load_planning_model(path: str | Path, *, compile_propagation: bool = False) 
     to the candidates only (gradient descent), and autograd would otherwise also compute
     every layer's weight gradient, a product as large as the layer's own, on every step.
     """
-    model = load_model(path).to(planning_dtype()).requires_grad_(False)
+    try:
+        dtype = planning_dtype()
+    except ValueError as error:  # STOWING_PLANNING_DTYPE: one line, as any loading error
+        raise TrainingError(str(error)) from None
+    model = load_model(path).to(dtype).requires_grad_(False)
     if compile_propagation:
         model.compile_propagation()
     return model

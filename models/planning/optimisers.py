@@ -385,11 +385,6 @@ group after another (:func:`descend_in_groups`), a rollout pool whole groups per
 plan is then the same bit for bit with a pool or without, for any number of workers."""
 
 
-def descent_groups(count: int) -> list[slice]:
-    """The rows of each :data:`DESCENT_GROUP` of ``count`` starts, in order."""
-    return [slice(first, min(first + DESCENT_GROUP, count)) for first in range(0, count, DESCENT_GROUP)]
-
-
 def joined_descents(parts: list[Descent]) -> Descent:
     """The descents of consecutive groups of starts as one, cut to the steps all took."""
     taken = min(len(part.costs) for part in parts)
@@ -411,7 +406,7 @@ def descend_in_groups(
     """:func:`descend_by_rule` on each :data:`DESCENT_GROUP` of ``starts`` (S, D) in turn, each
     group given an equal share of the time left; joined (:func:`joined_descents`)."""
     deadline = time.perf_counter() + time_left_s
-    groups = descent_groups(len(starts))
+    groups = [slice(first, first + DESCENT_GROUP) for first in range(0, len(starts), DESCENT_GROUP)]
     parts = []
     for index, rows in enumerate(groups):
         share_s = (deadline - time.perf_counter()) / (len(groups) - index)

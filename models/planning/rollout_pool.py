@@ -57,7 +57,7 @@ from typing import Any
 
 import torch
 
-from models.planning.optimisers import Descent, descend_in_groups, descent_groups, joined_descents
+from models.planning.optimisers import DESCENT_GROUP, Descent, descend_in_groups, joined_descents
 
 MAX_CACHED = 8  # models and problems each worker keeps (a run has one per skill)
 STOP_POLL_S = 0.05  # while waiting for a worker, check the caller's stop flag this often
@@ -331,24 +331,21 @@ class RolloutPool:
         *arguments,
         extra_s: float = 0.0,
         stop=None,
-        groups: list[slice] | None = None,
+        group_rows: int = 1,
     ) -> list:
         """Sends each worker a contiguous share of ``rows`` as a ``kind`` request (with the
         model and the problem first where it lacks them) and gathers the replies in order.
-        ``groups``: consecutive slices of ``rows`` that stay whole, shared out between the
-        workers (None: rows one by one). Call with the lock held."""
+        ``group_rows``: consecutive groups of that many rows (the last may be shorter) stay
+        whole, shared out between the workers. Call with the lock held."""
         self._check_open()
         model_token = self._token_of_model(model)
         problem_token = self._token_of_problem(problem)
-        if groups is None:
-            shares = [share for share in torch.tensor_split(rows.detach(), self.workers) if len(share)]
-        else:
-            split = [
-                part for part in torch.tensor_split(torch.arange(len(groups)), self.workers) if len(part)
-            ]
-            shares = [
-                rows.detach()[groups[int(part[0])].start : groups[int(part[-1])].stop] for part in split
-            ]
+        groups = -(-len(rows) // group_rows)
+        shares = [
+            rows.detach()[int(part[0]) * group_rows : (int(part[-1]) + 1) * group_rows]
+            for part in torch.tensor_split(torch.arange(groups), self.workers)
+            if len(part)
+        ]
         payloads: dict[str, bytes] = {}
         for index, share in enumerate(shares):
             self._ensure_sent(index, model, model_token, problem, problem_token, payloads)
@@ -382,7 +379,7 @@ class RolloutPool:
             # A worker starts no step after time_left_s, and one step is like one batch.
             replies = self._scatter(
                 "descend", model, problem, starts, steps, learning_rate, time_left_s, step_rule, trials,
-                extra_s=time_left_s, stop=stop, groups=descent_groups(len(starts)),
+                extra_s=time_left_s, stop=stop, group_rows=DESCENT_GROUP,
             )  # fmt: skip
         return joined_descents(replies)
 

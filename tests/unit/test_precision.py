@@ -12,7 +12,7 @@ import torch
 
 from models.dynamics.message_passing import fused_path_available
 from models.dynamics.precision import PLANNING_DTYPE_VARIABLE, native_bfloat16, planning_dtype
-from models.dynamics.training import load_planning_model
+from models.dynamics.training import TrainingError, load_planning_model
 from models.planning.batched_rollout import rollout_candidates
 from tests.unit.test_batched_rollout import GRIPPER, _key_poses, _model, _scene
 
@@ -31,6 +31,11 @@ def test_the_planning_dtype_can_be_forced_to_float32_and_bad_names_are_refused(m
         ValueError, match=f"{PLANNING_DTYPE_VARIABLE} must be bfloat16 or float32, not 'float16'"
     ):
         planning_dtype()
+    from executive.cell.planning import default_checkpoint
+
+    with pytest.raises(TrainingError, match="must be bfloat16 or float32") as refused:
+        load_planning_model(default_checkpoint("push", "ours"))  # one line, as any loading error
+    assert "\n" not in str(refused.value)
     if not native_bfloat16():
         monkeypatch.setenv(PLANNING_DTYPE_VARIABLE, "bfloat16")
         with pytest.raises(ValueError, match="no native bfloat16"):
