@@ -1,7 +1,7 @@
 """One heuristic sweep on each cell of the generalisation suite: how it ends, by lean side.
 
 Usage: .venv/bin/python benchmarks/bench_sweep_cells.py [--first-seed 0] [--seeds 200]
-       [--jobs 2] [--json PATH] [--press-gain G]
+       [--jobs 2] [--json PATH] [--press-gain G] [--cross-gain C|none] [--rotation-gain R]
 
 The cells are :mod:`bench_generalize`'s (tuning seeds 0-199 by default: tune only there).
 Each cell is built for its seed, and the sweep runs once with the heuristic's parameters
@@ -20,8 +20,9 @@ about 1-4 s of wall time; a cell's build about 1 s. ``--jobs`` worker processes.
 Each cell's line and JSON row also say how far the grip site stopped short of the sweep's
 end pose along the shelf (``short_mm``, measured when the slide ended: reached or out of
 its time; negative: past it), which tells a sweep that stalled against the stack from one
-that got there and still left it leaning. ``--press-gain G`` runs the slide with another
-press gain than the shipped one (an experiment: ``skills/sweep.py``'s ``press``).
+that got there and still left it leaning. ``--press-gain G``, ``--cross-gain C`` (``none``:
+the press gain in every direction) and ``--rotation-gain R`` run the slide pressed otherwise
+than shipped (an experiment: ``skills/sweep.py``'s ``press``, :class:`skills.robot.KeyPoseSettings`).
 """
 
 from __future__ import annotations
@@ -42,7 +43,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 ENDS = ("upright", "leaning", "unreachable", "robot fault", "timeout", "other")
 
 
-def _sweep_once(seed: int, press_gain: float | None = None) -> dict:
+def _sweep_once(seed: int, press: dict | None = None) -> dict:
+    """One heuristic sweep on the suite's cell of ``seed``; ``press``: the slide's
+    :class:`~skills.robot.KeyPoseSettings` fields to replace (``gain``, ``cross_gain``,
+    ``rotation_gain``)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import dataclasses
 
@@ -54,10 +58,9 @@ def _sweep_once(seed: int, press_gain: float | None = None) -> dict:
 
     from skills.sweep import Sweep
 
-    if press_gain is not None:  # this worker process's sweeps only
+    if press:  # this worker process's sweeps only
         Sweep.specs = tuple(
-            dataclasses.replace(spec, gain=press_gain) if spec.label == "sweep" else spec
-            for spec in Sweep.specs
+            dataclasses.replace(spec, **press) if spec.label == "sweep" else spec for spec in Sweep.specs
         )
 
     from executive.cell.open import open_cell
@@ -127,17 +130,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", type=Path)
     parser.add_argument(
-        "--press-gain", type=float, help="the slide's press gain (default: the shipped sweep's)"
+        "--press-gain", type=float, help="the slide's press gain along its way (default: the shipped sweep's)"
     )
+    parser.add_argument(
+        "--cross-gain",
+        help="the slide's press gain across its way, or none for the press gain (default: shipped)",
+    )
+    parser.add_argument("--rotation-gain", type=float, help="the slide's orientation gain (default: shipped)")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.jobs < 1:
         parser.error("--seeds and --jobs must be at least 1")
     if args.press_gain is not None and not 0.5 <= args.press_gain <= 5.0:
         parser.error(f"--press-gain must be within [0.5, 5], not {args.press_gain:g}")
+    press = {} if args.press_gain is None else {"gain": args.press_gain}
+    if args.cross_gain is not None:
+        try:
+            press["cross_gain"] = None if args.cross_gain == "none" else float(args.cross_gain)
+        except ValueError:
+            parser.error(f"--cross-gain must be a number or none, not {args.cross_gain!r}")
+        if press["cross_gain"] is not None and not 0.5 <= press["cross_gain"] <= 5.0:
+            parser.error(f"--cross-gain must be within [0.5, 5], not {args.cross_gain}")
+    if args.rotation_gain is not None:
+        if not 0.5 <= args.rotation_gain <= 10.0:
+            parser.error(f"--rotation-gain must be within [0.5, 10], not {args.rotation_gain:g}")
+        press["rotation_gain"] = args.rotation_gain
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     results, started = [], time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for done, result in enumerate(pool.map(_sweep_once, seeds, [args.press_gain] * len(seeds)), start=1):
+        for done, result in enumerate(pool.map(_sweep_once, seeds, [press] * len(seeds)), start=1):
             results.append(result)
             print(
                 f"[{done}/{len(seeds)}] seed {result['seed']} ({result['lean_wall']}, width {result['width_m']:.3f} m):"

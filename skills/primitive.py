@@ -64,9 +64,17 @@ def via(label: str, gripper: GripperCommand, **settings: float | bool) -> KeyPos
 
 
 def press(
-    label: str, gripper: GripperCommand, *, max_speed_m_s: float, gain: float, timeout_s: float
+    label: str,
+    gripper: GripperCommand,
+    *,
+    max_speed_m_s: float,
+    gain: float,
+    timeout_s: float,
+    cross_gain: float | None = None,
+    rotation_gain: float = 1.0,
 ) -> KeyPoseSettings:
-    """A slow contact segment that presses on (gain > 1) and may stop short of its pose."""
+    """A slow contact segment that presses on (gain > 1) and may stop short of its pose
+    (``cross_gain``, ``rotation_gain``: :class:`~skills.robot.KeyPoseSettings`)."""
     return KeyPoseSettings(
         label,
         gripper,
@@ -74,6 +82,8 @@ def press(
         timeout_s=timeout_s,
         required=False,
         gain=gain,
+        cross_gain=cross_gain,
+        rotation_gain=rotation_gain,
         must_rest=False,
     )
 

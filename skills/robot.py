@@ -73,7 +73,13 @@ class KeyPoseSettings:
         required: Fail the goal if not reached in time; otherwise move on (a push into
             an object may legitimately stop short).
         gain: Scales the position error fed to the controller beyond the target (a gain
-            above 1 presses on, e.g. to overcome friction at the end of a push).
+            above 1 presses on, e.g. to overcome friction at the end of a push): along the
+            direction of travel towards this pose where ``cross_gain`` is set, in every
+            direction where it is None.
+        cross_gain: Scales the position error across the direction of travel (None: as
+            ``gain``); 1 with a ``gain`` above 1 presses along the way only.
+        rotation_gain: Scales the orientation error fed to the controller (above 1 holds
+            the hand's orientation stiffer against a contact's torque).
         wait_for_gripper: Wait until the fingers stop moving before counting it reached.
         must_rest: Also require the grip site to be nearly at rest (precise poses); via
             points only need to be within tolerance.
@@ -87,6 +93,8 @@ class KeyPoseSettings:
     timeout_s: float = 3.0
     required: bool = True
     gain: float = 1.0
+    cross_gain: float | None = None
+    rotation_gain: float = 1.0
     wait_for_gripper: bool = False
     must_rest: bool = True
 

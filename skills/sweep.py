@@ -55,6 +55,13 @@ SWEEP_TILT_DEG = 5.0
 # Stop 1 cm short of the upright stack: 2 cm short left ~10 deg, going all the way tipped
 # the last object past upright on 3 of 10 seeds (shelf_035 seeds 0-9, benchmarks/README.md).
 SWEEP_OVERTRAVEL_M = -0.01
+# The slide presses on along its way only (error x 2 along, x 1 across) with the hand held
+# stiffer in orientation (error x 3): a press of 1.2 in every direction stalled against the
+# stack, leaning stacks ending their slide a median 26 mm short; 2 in every direction rolled
+# the hand ~7 deg and put the wrist on the free wall. One heuristic sweep per tuning cell 0-99
+# (benchmarks/bench_sweep_cells.py): upright 41 -> 52, robot faults 9 -> 6 (benchmarks/README.md).
+SWEEP_PRESS_GAIN = 2.0
+SWEEP_ROTATION_GAIN = 3.0
 GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction
 
 
@@ -99,7 +106,15 @@ class Sweep(Primitive):
             must_rest=False,
         ),
         KeyPoseSettings("enter", GripperCommand.CLOSE, max_speed_m_s=0.15, timeout_s=2.5, required=False),
-        press("sweep", GripperCommand.CLOSE, max_speed_m_s=0.08, gain=1.2, timeout_s=3.0),
+        press(
+            "sweep",
+            GripperCommand.CLOSE,
+            max_speed_m_s=0.08,
+            gain=SWEEP_PRESS_GAIN,
+            cross_gain=1.0,
+            rotation_gain=SWEEP_ROTATION_GAIN,
+            timeout_s=3.0,
+        ),
         via("lift", GripperCommand.CLOSE, max_speed_m_s=0.25, timeout_s=2.5, required=False),
         via("retreat", GripperCommand.CLOSE, max_speed_m_s=0.3, timeout_s=3.0, required=False),
     )

@@ -57,6 +57,8 @@ def _random_goal(rng: random.Random) -> MotionGoal:
                     timeout_s=abs(number()),
                     required=rng.random() < 0.5,
                     gain=number(),
+                    cross_gain=None if rng.random() < 0.5 else number(),
+                    rotation_gain=number(),
                     wait_for_gripper=rng.random() < 0.5,
                     must_rest=rng.random() < 0.5,
                 ),
@@ -84,6 +86,18 @@ def test_motion_goals_arrive_bit_identical(seed):
         ):
             assert _bits(float(a)) == _bits(b) and type(b) is float
         assert sent.settings == got.settings
+
+
+def test_a_key_pose_without_the_press_shape_keys_means_an_isotropic_press():
+    body = json.loads(
+        protocol.SendGoalRequest(
+            protocol=1, goal_id="g-1", goal=protocol.goal_to_message(_random_goal(random.Random(0)))
+        ).model_dump_json()
+    )
+    for pose in body["goal"]["key_poses"]:
+        del pose["settings"]["cross_gain"], pose["settings"]["rotation_gain"]
+    received = protocol.goal_from_message(protocol.parse_request("send_goal", json.dumps(body).encode()).goal)
+    assert all(p.settings.cross_gain is None and p.settings.rotation_gain == 1.0 for p in received.key_poses)
 
 
 def test_posture_goals_arrive_bit_identical():

@@ -34,8 +34,8 @@ approached (at the goal's start, or when the previous pose is reached): the comm
 ``timeout_s`` fails the goal where it is ``required``; otherwise the goal moves on: a
 trajectory still driving at it is stopped (``Stop``) and the rest of its poses run from
 where the arm is (a push stopped by the object it pushes). The goal's ``timeout_s`` fails
-it too. ``gain`` has no Kortex counterpart (a position-controlled trajectory does not press
-on) and is ignored.
+it too. ``gain``, ``cross_gain`` and ``rotation_gain`` have no Kortex counterpart (a
+position-controlled trajectory does not press on) and are ignored.
 
 Posture goals: one ``ExecuteAction`` with ``reach_joint_angles``; reached once the action
 ended with every joint within ``tolerance_rad``.

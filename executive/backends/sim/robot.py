@@ -28,7 +28,16 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from executive.backends.sim.cell import SimCell
-from skills.robot import FaultKind, GoalState, GoalStatus, GripperCommand, MotionGoal, PostureGoal, RobotState
+from skills.robot import (
+    FaultKind,
+    GoalState,
+    GoalStatus,
+    GripperCommand,
+    KeyPoseSettings,
+    MotionGoal,
+    PostureGoal,
+    RobotState,
+)
 
 REST_SPEED_M_S = 0.02  # the grip site counts as at rest below this speed
 MAX_ANGULAR_SPEED_RAD_S = 1.2  # orientation setpoint speed
@@ -119,6 +128,7 @@ class SimRobot:
         self._reached: list[tuple[str, float]] = []
         self._finger_rest_steps = 0
         self._hold_here()
+        self._segment_start_m = self._setpoint_position.copy()
         self._status = GoalStatus(
             goal_id=f"goal-{self._goal_counter}", state=GoalState.RUNNING, key_pose_index=0, elapsed_s=0.0
         )
@@ -195,8 +205,10 @@ class SimRobot:
     def _update_status(self) -> None:
         self._end(GoalState.RUNNING, None)
 
-    def _env_step(self, commanded_position: np.ndarray) -> None:
-        rotation_vector = self._setpoint_rotation.as_rotvec()
+    def _env_step(self, commanded_position: np.ndarray, commanded_rotation: Rotation | None = None) -> None:
+        rotation_vector = (
+            self._setpoint_rotation if commanded_rotation is None else commanded_rotation
+        ).as_rotvec()
         action = np.concatenate([commanded_position, rotation_vector, [self._gripper_action]])
         self.sim.env.step(action)
 
@@ -236,13 +248,7 @@ class SimRobot:
             slerp = Slerp([0.0, 1.0], Rotation.concatenate([self._setpoint_rotation, target_rotation]))
             self._setpoint_rotation = slerp(step_rad / angle)
 
-        current = np.array(self.sim.gripper_state().position_in_world_m)
-        commanded = (
-            current + settings.gain * (self._setpoint_position - current)
-            if settings.gain != 1.0
-            else self._setpoint_position
-        )
-        self._env_step(commanded)
+        self._env_step(*self._pressed_setpoint(settings, target_position))
 
         fault = self._arm_contact()
         if fault is not None:
@@ -280,6 +286,7 @@ class SimRobot:
                 self.on_key_pose_reached(pose.label)
             self._pose_index += 1
             self._pose_started_s = now_s
+            self._segment_start_m = self._setpoint_position.copy()
             self._finger_rest_steps = 0
             if self._pose_index == len(goal.key_poses):
                 self._end(GoalState.SUCCEEDED, None)
@@ -292,6 +299,36 @@ class SimRobot:
             )
             return
         self._update_status()
+
+    def _pressed_setpoint(
+        self, settings: KeyPoseSettings, target_position_m: np.ndarray
+    ) -> tuple[np.ndarray, Rotation | None]:
+        """The position and orientation commanded to the controller this step, (3,) and a rotation
+        (None: the setpoint's own).
+
+        With every gain at 1 the setpoint itself. Otherwise the grip site's error from the
+        setpoint is scaled: by ``gain`` along the segment's direction of travel (from where
+        the setpoint stood when this key pose began to the pose) and by ``cross_gain`` across
+        it (isotropically by ``gain`` where ``cross_gain`` is None or the segment has no
+        length); the orientation error (rotation vector) by ``rotation_gain``.
+        """
+        if settings.gain == 1.0 and settings.cross_gain is None and settings.rotation_gain == 1.0:
+            return self._setpoint_position, None
+        state = self.sim.gripper_state()
+        current = np.array(state.position_in_world_m)
+        error = self._setpoint_position - current
+        travel = target_position_m - self._segment_start_m
+        length_m = float(np.linalg.norm(travel))
+        if settings.cross_gain is None or length_m < 1e-9:
+            commanded = current + settings.gain * error
+        else:
+            along = float(np.dot(error, travel / length_m)) * (travel / length_m)
+            commanded = current + settings.gain * along + settings.cross_gain * (error - along)
+        if settings.rotation_gain == 1.0:
+            return commanded, None
+        current_rotation = _quat_to_rotation(state.quaternion_wxyz_in_world)
+        error_rotvec = (self._setpoint_rotation * current_rotation.inv()).as_rotvec()
+        return commanded, Rotation.from_rotvec(settings.rotation_gain * error_rotvec) * current_rotation
 
     def _site_speed(self) -> float:
         velocity = np.zeros(6)

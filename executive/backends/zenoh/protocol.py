@@ -192,7 +192,8 @@ def _unit_quaternion(value: tuple[float, float, float, float]) -> tuple[float, f
 
 
 class KeyPoseSettingsMessage(Message):
-    """:class:`skills.robot.KeyPoseSettings`, every field given."""
+    """:class:`skills.robot.KeyPoseSettings`, every field given except the optional
+    ``cross_gain`` (null: as ``gain``) and ``rotation_gain`` (default 1)."""
 
     label: Label
     gripper: Literal["open", "close"]
@@ -204,6 +205,8 @@ class KeyPoseSettingsMessage(Message):
     gain: Finite
     wait_for_gripper: bool
     must_rest: bool
+    cross_gain: Finite | None = None
+    rotation_gain: Finite = 1.0
 
 
 class KeyPoseMessage(Message):
@@ -727,6 +730,8 @@ def goal_to_message(goal: MotionGoal | PostureGoal) -> MotionGoalMessage | Postu
                     gain=float(pose.settings.gain),
                     wait_for_gripper=bool(pose.settings.wait_for_gripper),
                     must_rest=bool(pose.settings.must_rest),
+                    cross_gain=None if pose.settings.cross_gain is None else float(pose.settings.cross_gain),
+                    rotation_gain=float(pose.settings.rotation_gain),
                 ),
             )
             for pose in goal.key_poses
@@ -757,6 +762,8 @@ def goal_from_message(message: MotionGoalMessage | PostureGoalMessage) -> Motion
                     timeout_s=pose.settings.timeout_s,
                     required=pose.settings.required,
                     gain=pose.settings.gain,
+                    cross_gain=pose.settings.cross_gain,
+                    rotation_gain=pose.settings.rotation_gain,
                     wait_for_gripper=pose.settings.wait_for_gripper,
                     must_rest=pose.settings.must_rest,
                 ),
