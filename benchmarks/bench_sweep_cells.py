@@ -123,6 +123,19 @@ def summary(results: list[dict]) -> dict[str, dict[str, int]]:
     return table
 
 
+def _gain_or_none(text: str) -> float | str:
+    """``--cross-gain``'s value: a gain within [0.5, 5], or ``none``."""
+    if text == "none":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number or none, not {text!r}") from None
+    if not 0.5 <= value <= 5.0:
+        raise argparse.ArgumentTypeError(f"must be within [0.5, 5], not {text}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--first-seed", type=int, default=0)
@@ -134,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--cross-gain",
+        type=_gain_or_none,
         help="the slide's press gain across its way, or none for the press gain (default: shipped)",
     )
     parser.add_argument("--rotation-gain", type=float, help="the slide's orientation gain (default: shipped)")
@@ -144,12 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--press-gain must be within [0.5, 5], not {args.press_gain:g}")
     press = {} if args.press_gain is None else {"gain": args.press_gain}
     if args.cross_gain is not None:
-        try:
-            press["cross_gain"] = None if args.cross_gain == "none" else float(args.cross_gain)
-        except ValueError:
-            parser.error(f"--cross-gain must be a number or none, not {args.cross_gain!r}")
-        if press["cross_gain"] is not None and not 0.5 <= press["cross_gain"] <= 5.0:
-            parser.error(f"--cross-gain must be within [0.5, 5], not {args.cross_gain}")
+        press["cross_gain"] = None if args.cross_gain == "none" else args.cross_gain
     if args.rotation_gain is not None:
         if not 0.5 <= args.rotation_gain <= 10.0:
             parser.error(f"--rotation-gain must be within [0.5, 10], not {args.rotation_gain:g}")

@@ -59,7 +59,7 @@ SWEEP_OVERTRAVEL_M = -0.01
 # stiffer in orientation (error x 3): a press of 1.2 in every direction stalled against the
 # stack, leaning stacks ending their slide a median 26 mm short; 2 in every direction rolled
 # the hand ~7 deg and put the wrist on the free wall. One heuristic sweep per tuning cell 0-99
-# (benchmarks/bench_sweep_cells.py): upright 41 -> 52, robot faults 9 -> 6 (benchmarks/README.md).
+# (benchmarks/bench_sweep_cells.py): upright 42 -> 52, robot faults 8 -> 6 (benchmarks/README.md).
 SWEEP_PRESS_GAIN = 2.0
 SWEEP_ROTATION_GAIN = 3.0
 GRIPPER_HALF_THICKNESS_M = 0.012  # closed fingers' half thickness across the sweep direction

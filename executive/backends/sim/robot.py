@@ -322,7 +322,8 @@ class SimRobot:
         if settings.cross_gain is None or length_m < 1e-9:
             commanded = current + settings.gain * error
         else:
-            along = float(np.dot(error, travel / length_m)) * (travel / length_m)
+            direction = travel / length_m
+            along = float(np.dot(error, direction)) * direction
             commanded = current + settings.gain * along + settings.cross_gain * (error - along)
         if settings.rotation_gain == 1.0:
             return commanded, None
