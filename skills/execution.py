@@ -19,8 +19,10 @@ dropped out of the hand, the grasp closed on nothing) does not end the execution
 clears the robot's fault, backs the arm out (straight up to the height it came in at, then
 back through the high key poses it had reached, in reverse: the way it came), and then fails with the fault in its reason and
 :attr:`ExecutionRecord.fault`, so the tree's retry and fallbacks take over from a safe pose.
-An unrecoverable fault, or one during the back-out, fails at once and leaves the fault set
-(the tree's fault guard then stops the run for the operator).
+An unrecoverable fault fails at once and leaves the fault set (the tree's fault guard then
+stops the run for the operator). A recoverable one during the back-out is cleared and the way
+back goes on from where it stopped, at most :data:`BACK_OUT_MAX_CLEARS` times; after that,
+or for an unrecoverable one, the fault stays set.
 
 After the last key pose (with ``settle``), the arm holds still while the scene settles: it
 perceives every :data:`SETTLE_STEP_S` and ends once no object moved more than
@@ -76,6 +78,11 @@ BACK_OUT_SPEED_M_S = 0.1  # backing out of a fault: slow, through the reached ke
 BACK_OUT_POSE_TIMEOUT_S = 3.0  # per pose (robot time); a pose not reached in time is passed
 BACK_OUT_TIMEOUT_S = 12.0  # the whole back-out (robot time), beyond the skill's T_skl
 BACK_OUT_HEIGHT_TOLERANCE_M = 0.01  # reached poses this close below the highest count as at its height
+# A recoverable fault during the back-out (the wrist grazing the wall it backs away from) is
+# cleared and the way back goes on from the pose it stopped at, at most this many times; then
+# the fault stays set for the operator. Without it the fault stayed set after one graze, and
+# the step's retry and fallbacks could not start.
+BACK_OUT_MAX_CLEARS = 2
 
 
 class ExecutionState(enum.Enum):
@@ -101,7 +108,8 @@ class ExecutionRecord:
         settled: Whether it settled within :data:`SETTLE_MAX_S` (None without settling).
         fault: The recoverable fault it backed out of, or an unrecoverable one it stopped on
             (None without a fault).
-        backed_out: Whether the back-out after a recoverable fault ended without a new fault.
+        backed_out: Whether the back-out after a recoverable fault ended with the fault clear.
+        back_out_clears: Faults during the back-out that were cleared and gone on from.
         rose_m: How far the arm rose before going over the shelf objects (None: the straight
             way was clear, or no posture reset).
     """
@@ -115,6 +123,7 @@ class ExecutionRecord:
     settled: bool | None = None
     fault: FaultKind | None = None
     backed_out: bool | None = None
+    back_out_clears: int = 0
     rose_m: float | None = None
 
 
@@ -461,13 +470,27 @@ class SkillExecution:
         if status.state is GoalState.RUNNING:
             return self.state
         if status.state is GoalState.FAILED and self.robot.state().fault is not None:
+            kind = fault_kind_of(self.robot.state().fault_kind)
+            rest = self._goal_poses[status.key_pose_index :]
+            if kind.recoverable and rest and self.record.back_out_clears < BACK_OUT_MAX_CLEARS:
+                self.robot.clear_fault()
+                if self.robot.state().fault is None:
+                    self.record.back_out_clears += 1
+                    logger.info("backing out: %s; cleared, going on from '%s'", status.reason, rest[0].label)
+                    self._goal_poses = rest
+                    self.robot.send_goal(MotionGoal(key_poses=rest, timeout_s=BACK_OUT_TIMEOUT_S))
+                    return self.state
             self.record.backed_out = False
             self.record.fault = fault_kind_of(self.robot.state().fault_kind)
             return self._finish(
                 ExecutionState.FAILED, f"{self._fault_reason}; backing out failed: {status.reason}"
             )
         self.record.backed_out = True
-        return self._finish(ExecutionState.FAILED, f"{self._fault_reason}; backed out along the approach")
+        cleared = self.record.back_out_clears
+        again = f" (touched again {cleared} time(s), cleared)" if cleared else ""
+        return self._finish(
+            ExecutionState.FAILED, f"{self._fault_reason}; backed out along the approach{again}"
+        )
 
     def _measure_hang(self) -> float:
         """Distance along the item's long axis from the grip site to its far end."""

@@ -5,7 +5,7 @@ import py_trees
 from py_trees.common import Status
 
 from executive.tree import compile_tree, keys
-from skills.execution import ExecutionState, SkillExecution
+from skills.execution import BACK_OUT_MAX_CLEARS, ExecutionState, SkillExecution
 from skills.parameter_spaces import ParameterSpace
 from skills.robot import (
     FaultKind,
@@ -34,12 +34,20 @@ def test_fault_kinds_say_who_handles_them():
 
 class FaultingRobot:
     """Runs motion goals pose by pose (one poll per pose); faults at ``fault_at`` of the first
-    goal with ``kind``, and again in the back-out if ``fault_again``."""
+    goal with ``kind``, and on the first pose of each of the first ``faults_in_back_out``
+    goals after it (with ``back_out_kind``, ``kind`` when None)."""
 
     home_posture_rad = (0.0,) * 7
 
-    def __init__(self, fault_at: int, kind: FaultKind, fault_again: bool = False):
-        self.fault_at, self.kind, self.fault_again = fault_at, kind, fault_again
+    def __init__(
+        self,
+        fault_at: int,
+        kind: FaultKind,
+        faults_in_back_out: int = 0,
+        back_out_kind: FaultKind | None = None,
+    ):
+        self.fault_at, self.kind, self.faults_in_back_out = fault_at, kind, faults_in_back_out
+        self.back_out_kind = back_out_kind or kind
         self.fault: str | None = None
         self.fault_kind: str | None = None
         self.goals: list[MotionGoal] = []
@@ -61,11 +69,11 @@ class FaultingRobot:
             return self._status
         self.time_s += 0.05
         goal = self.goals[-1]
-        faults_here = (len(self.goals) == 1 and self._index == self.fault_at) or (
-            len(self.goals) == 2 and self.fault_again and self._index == 0
-        )
-        if faults_here:
-            self.fault, self.fault_kind = "arm link 4 hit shelf_wall_left", self.kind.value
+        first = len(self.goals) == 1 and self._index == self.fault_at
+        again = 2 <= len(self.goals) <= 1 + self.faults_in_back_out and self._index == 0
+        if first or again:
+            kind = self.kind if first else self.back_out_kind
+            self.fault, self.fault_kind = "arm link 4 hit shelf_wall_left", kind.value
             self._status = GoalStatus(
                 self._status.goal_id, GoalState.FAILED, self._index, 0.0, reason=self.fault
             )
@@ -146,11 +154,36 @@ def test_an_unrecoverable_fault_stops_at_once_and_stays_set():
     assert execution.record.fault is FaultKind.EMERGENCY_STOP and execution.record.backed_out is None
 
 
-def test_a_fault_while_backing_out_is_left_for_the_operator():
-    robot = FaultingRobot(fault_at=3, kind=FaultKind.FIXTURE_CONTACT, fault_again=True)
+def test_a_graze_while_backing_out_is_cleared_and_the_way_back_goes_on():
+    robot = FaultingRobot(fault_at=3, kind=FaultKind.FIXTURE_CONTACT, faults_in_back_out=1)
     execution = _execute(robot)
-    assert execution.state is ExecutionState.FAILED and len(robot.goals) == 2
+    first_back_out, second = robot.goals[1], robot.goals[2]
+    assert len(robot.goals) == 3 and robot.cleared == 2 and robot.fault is None
+    assert second.key_poses == first_back_out.key_poses  # it faulted on the first pose: all again
+    assert execution.state is ExecutionState.FAILED and execution.record.backed_out is True
+    assert execution.record.back_out_clears == 1
+    assert "backed out along the approach (touched again 1 time(s), cleared)" in execution.record.reason
+
+
+def test_a_back_out_that_keeps_faulting_is_left_for_the_operator():
+    robot = FaultingRobot(fault_at=3, kind=FaultKind.FIXTURE_CONTACT, faults_in_back_out=10)
+    execution = _execute(robot)
+    assert len(robot.goals) == 2 + BACK_OUT_MAX_CLEARS and robot.cleared == 1 + BACK_OUT_MAX_CLEARS
     assert robot.fault is not None and execution.record.backed_out is False
+    assert execution.record.back_out_clears == BACK_OUT_MAX_CLEARS
+    assert execution.state is ExecutionState.FAILED and "backing out failed" in execution.record.reason
+
+
+def test_an_unrecoverable_fault_while_backing_out_is_not_cleared():
+    robot = FaultingRobot(
+        fault_at=3,
+        kind=FaultKind.FIXTURE_CONTACT,
+        faults_in_back_out=1,
+        back_out_kind=FaultKind.EMERGENCY_STOP,
+    )
+    execution = _execute(robot)
+    assert len(robot.goals) == 2 and robot.cleared == 1 and robot.fault is not None
+    assert execution.record.fault is FaultKind.EMERGENCY_STOP and execution.record.backed_out is False
     assert "backing out failed" in execution.record.reason
 
 
