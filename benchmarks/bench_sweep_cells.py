@@ -94,11 +94,7 @@ def _sweep_once(seed: int, press: dict | None = None) -> dict:
                 direction = (target - start) / max(float(np.linalg.norm(target - start)), 1e-9)
                 short_mm = round(float(np.dot(target - slide_end_m["sweep"], direction)) * 1000, 1)
     reason = outcome.reason or ""
-    if outcome.state.value == "succeeded":
-        end = "upright" if outcome.checks.get("shelf_upright") else "leaning"
-    else:
-        end = bench_generalize.reason_class(reason)
-        end = end if end in ENDS else "other"
+    end = end_of(outcome)
     return {
         "seed": seed,
         "lean_wall": side,
@@ -111,6 +107,38 @@ def _sweep_once(seed: int, press: dict | None = None) -> dict:
         "robot_time_s": round(outcome.robot_time_s, 2),
         "wall_s": round(wall_s, 2),
     }
+
+
+def end_of(outcome) -> str:
+    """How a sweep's :class:`~executive.cell.skills.StepOutcome` ended (one of :data:`ENDS`)."""
+    import bench_generalize
+
+    if outcome.state.value == "succeeded":
+        return "upright" if outcome.checks.get("shelf_upright") else "leaning"
+    end = bench_generalize.reason_class(outcome.reason or "")
+    return end if end in ENDS else "other"
+
+
+def write_json(path: Path, script: str, argv: list[str] | None, table: dict, cells: list[dict]) -> None:
+    """Writes a run's figures to ``path``: the command, commit and time, ``table`` (the
+    summary) and ``cells`` (one entry per cell)."""
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        json.dumps(
+            {
+                "command": " ".join([script, *(argv if argv is not None else sys.argv[1:])]),
+                "commit": commit,
+                "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "summary": table,
+                "cells": cells,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
 
 
 def summary(results: list[dict]) -> dict[str, dict[str, int]]:
@@ -190,25 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                 f" (range {shorts[0]:g} to {shorts[-1]:g} mm)"
             )
     if args.json:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-        ).stdout.strip()
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps(
-                {
-                    "command": " ".join(
-                        ["benchmarks/bench_sweep_cells.py", *(argv if argv is not None else sys.argv[1:])]
-                    ),
-                    "commit": commit,
-                    "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                    "summary": table,
-                    "cells": results,
-                },
-                indent=2,
-            )
-            + "\n"
-        )
+        write_json(args.json, "benchmarks/bench_sweep_cells.py", argv, table, results)
     return 0
 
 
