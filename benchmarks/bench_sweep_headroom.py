@@ -56,6 +56,7 @@ def _cell_variants(seed: int, variants: int, spread: float) -> dict:
     from executive.cell.skills import CellSkills
     from executive.config.loading import load_cell
     from skills.feasibility import scene_space
+    from skills.heuristics import heuristic_parameters
     from skills.sweep import mean_shelf_tilt_deg
 
     drawn = bench_generalize.draw_cell(
@@ -68,11 +69,12 @@ def _cell_variants(seed: int, variants: int, spread: float) -> dict:
         with open_cell(cell, seed) as session:
             start = session.snapshot()
             skills = CellSkills(cell, session.robot, session.perceive)
-            context = skills.context(session.perceive())
+            scene = session.perceive()
+            context = skills.context(scene)
             lean_sign = float(context.lean_sign)
-            mean_tilt_deg = mean_shelf_tilt_deg(session.perceive())
+            mean_tilt_deg = mean_shelf_tilt_deg(scene)
             space = scene_space("sweep", context, skills.space("sweep"))
-            heuristic = skills.heuristic("sweep")
+            heuristic = heuristic_parameters("sweep", context, skills.space("sweep"))  # skills.heuristic's
             sets = [dict(heuristic)]
             for _ in range(variants - 1):
                 offsets = rng.standard_normal(len(space.bounds))
@@ -86,7 +88,7 @@ def _cell_variants(seed: int, variants: int, spread: float) -> dict:
                 if index:
                     session.restore(start)
                 skills = CellSkills(cell, session.robot, session.perceive)
-                skills.lean_sign = context.lean_sign  # the run's side, as the tree keeps it
+                skills.lean_sign = lean_sign  # the run's side, as the tree keeps it
                 outcome = skills.execute("sweep", parameters)
                 rows.append(
                     {

@@ -481,7 +481,7 @@ class SkillExecution:
                     self.robot.send_goal(MotionGoal(key_poses=rest, timeout_s=BACK_OUT_TIMEOUT_S))
                     return self.state
             self.record.backed_out = False
-            self.record.fault = fault_kind_of(self.robot.state().fault_kind)
+            self.record.fault = kind
             return self._finish(
                 ExecutionState.FAILED, f"{self._fault_reason}; backing out failed: {status.reason}"
             )
